@@ -1,0 +1,5 @@
+"""`rovermap export` (owner fills in the commands)."""
+
+from __future__ import annotations
+
+from .options import main  # noqa: F401

@@ -1,0 +1,355 @@
+"""The project folder: one site, its SQLite database, its tile pyramids, its imported files.
+
+Layout of a project folder ``DATA`` (``./rovermap-data`` by default, ``--data`` or
+``ROVERMAP_DATA``)::
+
+    DATA/rovermap.sqlite        the site database (WAL): frame, layers, traverse, corrections
+    DATA/tiles/<layer>/         one tile pyramid per layer: pyramid.json + {z}/{x}/{y}.<ext>
+    DATA/imports/               copies of imported source files (DEMs kept for the query tool)
+    DATA/navcam/<location>/     per-location Navcam products (DEM GeoTIFF, overhead image)
+
+A pyramid folder is complete exactly when its ``pyramid.json`` exists: builders write into a
+temporary sibling and rename it into place as the last step.
+
+The database is opened with ``journal_mode=WAL`` and ``synchronous=FULL`` so that a committed
+transaction (an acknowledged correction) survives ``kill -9`` and power loss.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sqlite3
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .body import SiteFrame
+from .errors import InputError, NotFoundError
+from .models import Place, Traverse
+
+DEFAULT_DATA = Path("rovermap-data")
+DB_NAME = "rovermap.sqlite"
+
+SCHEMA = """
+CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS layers (
+    id TEXT PRIMARY KEY,
+    name TEXT NOT NULL,
+    kind TEXT NOT NULL CHECK (kind IN ('image', 'dem', 'mosaic')),
+    position INTEGER NOT NULL,
+    visible INTEGER NOT NULL DEFAULT 1,
+    opacity REAL NOT NULL DEFAULT 1.0,
+    source TEXT,
+    info TEXT NOT NULL DEFAULT '{}'
+);
+CREATE TABLE IF NOT EXISTS traverse_points (
+    idx INTEGER PRIMARY KEY,
+    sol INTEGER NOT NULL, site INTEGER NOT NULL, drive INTEGER NOT NULL,
+    x REAL NOT NULL, y REAL NOT NULL, z REAL,
+    heading REAL, pairs INTEGER NOT NULL DEFAULT 0,
+    cx REAL, cy REAL,
+    props TEXT
+);
+CREATE INDEX IF NOT EXISTS traverse_site_drive ON traverse_points (site, drive);
+CREATE TABLE IF NOT EXISTS events (
+    id INTEGER PRIMARY KEY AUTOINCREMENT,
+    ts TEXT NOT NULL DEFAULT (strftime('%Y-%m-%dT%H:%M:%fZ', 'now')),
+    user TEXT NOT NULL,
+    kind TEXT NOT NULL CHECK (kind IN ('move', 'reset', 'undo', 'redo', 'restore')),
+    point INTEGER,
+    from_x REAL, from_y REAL, to_x REAL, to_y REAL,
+    target INTEGER
+);
+CREATE TABLE IF NOT EXISTS places (
+    id INTEGER PRIMARY KEY,
+    name TEXT NOT NULL, kind TEXT NOT NULL DEFAULT 'feature',
+    x REAL NOT NULL, y REAL NOT NULL, props TEXT NOT NULL DEFAULT '{}'
+);
+CREATE TABLE IF NOT EXISTS location_meta (
+    id INTEGER PRIMARY KEY,
+    site INTEGER NOT NULL, drive INTEGER NOT NULL,
+    kind TEXT NOT NULL, data TEXT NOT NULL
+);
+CREATE INDEX IF NOT EXISTS location_meta_sd ON location_meta (site, drive);
+CREATE TABLE IF NOT EXISTS mosaics (
+    point INTEGER PRIMARY KEY,
+    layer_id TEXT NOT NULL,
+    dem_path TEXT NOT NULL,
+    info TEXT NOT NULL DEFAULT '{}',
+    draw_order INTEGER NOT NULL DEFAULT 0
+);
+"""
+
+
+def data_dir(explicit: str | os.PathLike[str] | None = None) -> Path:
+    """The project folder: ``explicit``, else ``$ROVERMAP_DATA``, else ``./rovermap-data``."""
+    if explicit:
+        return Path(explicit)
+    env = os.environ.get("ROVERMAP_DATA")
+    return Path(env) if env else DEFAULT_DATA
+
+
+class Project:
+    """A project folder and a repository over its database.
+
+    One connection per thread (sqlite3 connections are not shared across threads).
+    """
+
+    def __init__(self, root: str | os.PathLike[str], *, create: bool = True) -> None:
+        self.root = Path(root)
+        if not create and not (self.root / DB_NAME).exists():
+            raise NotFoundError(
+                f"{self.root}: no rovermap project here (run `rovermap demo` or "
+                "`rovermap basemap add` first, or pass --data)"
+            )
+        for sub in ("tiles", "imports", "navcam"):
+            (self.root / sub).mkdir(parents=True, exist_ok=True)
+        self._local = threading.local()
+        self.db.executescript(SCHEMA)
+
+    # -- paths -------------------------------------------------------------------------------
+    @property
+    def db_path(self) -> Path:
+        return self.root / DB_NAME
+
+    @property
+    def tiles_dir(self) -> Path:
+        return self.root / "tiles"
+
+    @property
+    def imports_dir(self) -> Path:
+        return self.root / "imports"
+
+    @property
+    def navcam_dir(self) -> Path:
+        return self.root / "navcam"
+
+    # -- connection --------------------------------------------------------------------------
+    @property
+    def db(self) -> sqlite3.Connection:
+        conn = getattr(self._local, "conn", None)
+        if conn is None:
+            conn = sqlite3.connect(self.db_path, timeout=30.0, isolation_level=None)
+            conn.row_factory = sqlite3.Row
+            conn.execute("PRAGMA journal_mode=WAL")
+            conn.execute("PRAGMA synchronous=FULL")
+            conn.execute("PRAGMA foreign_keys=ON")
+            self._local.conn = conn
+        return conn
+
+    @contextmanager
+    def transaction(self) -> Iterator[sqlite3.Connection]:
+        """``BEGIN IMMEDIATE`` ... ``COMMIT`` (or ``ROLLBACK`` on error)."""
+        db = self.db
+        db.execute("BEGIN IMMEDIATE")
+        try:
+            yield db
+        except BaseException:
+            db.execute("ROLLBACK")
+            raise
+        db.execute("COMMIT")
+
+    def close(self) -> None:
+        conn = getattr(self._local, "conn", None)
+        if conn is not None:
+            conn.close()
+            self._local.conn = None
+
+    # -- meta / site frame -------------------------------------------------------------------
+    def get_meta(self, key: str, default: Any = None) -> Any:
+        row = self.db.execute("SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
+        return default if row is None else json.loads(row[0])
+
+    def set_meta(self, key: str, value: Any) -> None:
+        with self.transaction() as db:
+            db.execute(
+                "INSERT INTO meta (key, value) VALUES (?, ?) "
+                "ON CONFLICT (key) DO UPDATE SET value = excluded.value",
+                (key, json.dumps(value)),
+            )
+
+    @property
+    def site(self) -> SiteFrame | None:
+        """The site frame, or None before the first basemap or demo defines it."""
+        d = self.get_meta("site")
+        return None if d is None else SiteFrame.from_dict(d)
+
+    def set_site(self, site: SiteFrame, *, name: str | None = None) -> None:
+        self.set_meta("site", site.to_dict())
+        if name is not None:
+            self.set_meta("site_name", name)
+
+    def require_site(self) -> SiteFrame:
+        s = self.site
+        if s is None:
+            raise NotFoundError(f"{self.root}: the site has no frame yet; add a basemap first")
+        return s
+
+    # -- layers ------------------------------------------------------------------------------
+    def add_layer(
+        self, layer_id: str, name: str, kind: str, info: dict[str, Any],
+        *, source: str | None = None, opacity: float = 1.0, visible: bool = True,
+    ) -> None:
+        """Register (or replace) a layer; new layers go on top of the image/dem stack."""
+        with self.transaction() as db:
+            row = db.execute("SELECT position FROM layers WHERE id = ?", (layer_id,)).fetchone()
+            if row is None:
+                pos = db.execute("SELECT COALESCE(MAX(position), -1) + 1 FROM layers").fetchone()[0]
+            else:
+                pos = row[0]
+            db.execute(
+                "INSERT OR REPLACE INTO layers (id, name, kind, position, visible, opacity, "
+                "source, info) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+                (layer_id, name, kind, pos, int(visible), opacity, source, json.dumps(info)),
+            )
+
+    def layers(self, kind: str | None = None) -> list[dict[str, Any]]:
+        """All layers, bottom first, each as a dict with its ``info`` decoded."""
+        q = "SELECT * FROM layers" + (" WHERE kind = ?" if kind else "") + " ORDER BY position"
+        rows = self.db.execute(q, (kind,) if kind else ()).fetchall()
+        return [dict(r) | {"info": json.loads(r["info"]), "visible": bool(r["visible"])}
+                for r in rows]
+
+    def layer(self, layer_id: str) -> dict[str, Any]:
+        for lay in self.layers():
+            if lay["id"] == layer_id:
+                return lay
+        raise NotFoundError(f"no layer {layer_id!r}")
+
+    def update_layer(self, layer_id: str, **fields: Any) -> dict[str, Any]:
+        """Change ``visible``, ``opacity`` or ``position`` of a layer."""
+        allowed = {"visible", "opacity", "position", "name"}
+        bad = set(fields) - allowed
+        if bad:
+            raise InputError(f"cannot change layer field(s) {sorted(bad)}")
+        self.layer(layer_id)
+        with self.transaction() as db:
+            for k, v in fields.items():
+                db.execute(f"UPDATE layers SET {k} = ? WHERE id = ?", (v, layer_id))
+        return self.layer(layer_id)
+
+    def remove_layer(self, layer_id: str) -> None:
+        with self.transaction() as db:
+            db.execute("DELETE FROM layers WHERE id = ?", (layer_id,))
+
+    # -- traverse ----------------------------------------------------------------------------
+    def set_traverse(self, trav: Traverse, *, append: bool = False) -> int:
+        """Store a reported traverse (replacing it, or appending rows); returns rows written."""
+        rows = _traverse_rows(trav)
+        with self.transaction() as db:
+            start = 0
+            if append:
+                start = db.execute("SELECT COALESCE(MAX(idx), -1) + 1 FROM traverse_points"
+                                   ).fetchone()[0]
+            else:
+                db.execute("DELETE FROM traverse_points")
+            db.executemany(
+                "INSERT INTO traverse_points (idx, sol, site, drive, x, y, z, heading, pairs, "
+                "cx, cy, props) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                [(start + i, *r) for i, r in enumerate(rows)],
+            )
+        self._bump("traverse_version")
+        return len(rows)
+
+    def traverse(self) -> Traverse | None:
+        """The reported traverse, or None when none has been imported."""
+        rows = self.db.execute(
+            "SELECT sol, site, drive, x, y, z, heading, pairs, cx, cy, props "
+            "FROM traverse_points ORDER BY idx").fetchall()
+        if not rows:
+            return None
+        a = np.array([tuple(r)[:10] for r in rows], dtype=object)
+        f = lambda j: np.array([np.nan if v is None else v for v in a[:, j]], dtype=float)  # noqa: E731
+        cxy = np.column_stack([f(8), f(9)])
+        return Traverse(
+            xy=np.column_stack([f(3), f(4)]),
+            sol=a[:, 0].astype(np.int64), site=a[:, 1].astype(np.int64),
+            drive=a[:, 2].astype(np.int64), z=f(5), heading=f(6),
+            pairs=a[:, 7].astype(np.int64),
+            corrected_xy=None if np.isnan(cxy).all() else cxy,
+            props=[json.loads(r["props"]) if r["props"] else {} for r in rows],
+        )
+
+    # -- places and location metadata --------------------------------------------------------
+    def add_places(self, places: list[Place]) -> int:
+        with self.transaction() as db:
+            db.executemany(
+                "INSERT INTO places (name, kind, x, y, props) VALUES (?, ?, ?, ?, ?)",
+                [(p.name, p.kind, p.x, p.y, json.dumps(p.props)) for p in places],
+            )
+        return len(places)
+
+    def places(self) -> list[Place]:
+        rows = self.db.execute("SELECT name, kind, x, y, props FROM places ORDER BY id")
+        return [Place(r["name"], r["x"], r["y"], r["kind"], json.loads(r["props"])) for r in rows]
+
+    def add_location_meta(self, items: list[tuple[int, int, str, dict[str, Any]]]) -> int:
+        """Attach ``(site, drive, kind, data)`` records (observations, activity plans)."""
+        with self.transaction() as db:
+            db.executemany(
+                "INSERT INTO location_meta (site, drive, kind, data) VALUES (?, ?, ?, ?)",
+                [(s, d, k, json.dumps(v)) for s, d, k, v in items],
+            )
+        return len(items)
+
+    def location_meta(self, site: int, drive: int) -> list[dict[str, Any]]:
+        rows = self.db.execute(
+            "SELECT kind, data FROM location_meta WHERE site = ? AND drive = ? ORDER BY id",
+            (site, drive))
+        return [{"kind": r["kind"], "data": json.loads(r["data"])} for r in rows]
+
+    # -- Navcam mosaics ----------------------------------------------------------------------
+    def add_mosaic(self, point: int, layer_id: str, dem_path: str, info: dict[str, Any]) -> None:
+        with self.transaction() as db:
+            order = db.execute("SELECT COALESCE(MAX(draw_order), -1) + 1 FROM mosaics"
+                               ).fetchone()[0]
+            db.execute(
+                "INSERT INTO mosaics (point, layer_id, dem_path, info, draw_order) "
+                "VALUES (?, ?, ?, ?, ?) ON CONFLICT (point) DO UPDATE SET "
+                "layer_id = excluded.layer_id, dem_path = excluded.dem_path, "
+                "info = excluded.info",
+                (point, layer_id, dem_path, json.dumps(info), order),
+            )
+        self._bump("mosaics_version")
+
+    def mosaics(self) -> list[dict[str, Any]]:
+        rows = self.db.execute("SELECT * FROM mosaics ORDER BY draw_order").fetchall()
+        return [dict(r) | {"info": json.loads(r["info"])} for r in rows]
+
+    def set_mosaic_order(self, point: int, where: str) -> None:
+        """Bring a mosaic to the ``front`` (drawn last) or send it to the ``back``."""
+        if where not in ("front", "back"):
+            raise InputError(f"mosaic order must be 'front' or 'back', not {where!r}")
+        with self.transaction() as db:
+            if db.execute("SELECT 1 FROM mosaics WHERE point = ?", (point,)).fetchone() is None:
+                raise NotFoundError(f"no mosaic at location {point}")
+            agg = "MAX(draw_order) + 1" if where == "front" else "MIN(draw_order) - 1"
+            db.execute(f"UPDATE mosaics SET draw_order = (SELECT {agg} FROM mosaics) "
+                       "WHERE point = ?", (point,))
+        self._bump("mosaics_version")
+
+    # -- versions ------------------------------------------------------------------------------
+    def _bump(self, key: str) -> None:
+        self.set_meta(key, int(self.get_meta(key, 0)) + 1)
+
+
+def _traverse_rows(t: Traverse) -> list[tuple[Any, ...]]:
+    n = len(t)
+    cxy = t.corrected_xy if t.corrected_xy is not None else np.full((n, 2), np.nan)
+
+    def opt(v: float) -> float | None:
+        return None if not np.isfinite(v) else float(v)
+
+    if not np.isfinite(t.xy).all():
+        raise InputError("traverse has non-finite reported positions")
+    return [
+        (int(t.sol[i]), int(t.site[i]), int(t.drive[i]), float(t.xy[i, 0]), float(t.xy[i, 1]),
+         opt(t.z[i]), opt(t.heading[i]), int(t.pairs[i]), opt(cxy[i, 0]), opt(cxy[i, 1]),
+         json.dumps(t.props[i]) if t.props else None)
+        for i in range(n)
+    ]
