@@ -10,7 +10,8 @@ import numpy.typing as npt
 TileFormat = Literal["webp", "jpeg", "png"]
 LayerKind = Literal["image", "dem", "mosaic"]
 DemStyle = Literal["hillshade", "colour"]
-FrameConvention = Literal["enu", "mer"]  # enu: +x east +y north +z up; mer: +X north +Y east +Z down
+FrameConvention = Literal["enu", "mer"]
+"""enu: +x east, +y north, +z up; mer: MER site frame, +X north, +Y east, +Z down."""
 ExportFormat = Literal["kml", "geojson", "gpkg", "csv"]
 
 FloatArray = npt.NDArray[np.float64]

@@ -2,11 +2,9 @@
 
 from __future__ import annotations
 
-import click
-
+# Each command module registers its commands on ``main`` when imported.
+from . import basemap, dem, demo, deploy, export, history, navcam, places, serve, traverse
 from .options import main
 
-# Each command module registers its commands on ``main`` when imported.
-from . import basemap, demo, deploy, dem, export, history, navcam, places, serve, traverse  # noqa: E402,F401,I001
-
-__all__ = ["main"]
+__all__ = ["basemap", "dem", "demo", "deploy", "export", "history", "main", "navcam", "places",
+           "serve", "traverse"]

@@ -1,0 +1,5 @@
+"""``python -m rovermap`` is the ``rovermap`` command."""
+
+from rovermap.cli import main
+
+main()

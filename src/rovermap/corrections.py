@@ -1,0 +1,238 @@
+"""The corrections log: an append-only list of events, and the state it implies.
+
+Every localization correction is one row of the ``events`` table (who, when, which location,
+from where to where).  Nothing is ever updated or deleted: the current set of anchors, and so the
+corrected path (:func:`rovermap.fabric.stretch`, paper section III.B), is a pure function of the
+event list, :func:`replay`.
+
+Event kinds
+-----------
+``move``     anchor location ``point`` at ``to`` (its previous position is kept in ``from``).
+``reset``    remove the correction of ``point`` (it follows the fabric stretch again).
+``restore``  make the anchors equal to their state right after event ``target``.
+``undo``     revert the most recent edit (move, reset or restore) not yet undone.
+``redo``     re-apply the most recently undone edit, if no new edit came since.
+
+Undo and redo are site-wide and linear, as in an editor: every edit carries the version it was
+based on, and the log refuses an edit whose base is stale (:class:`ConflictError`), so a user
+always undoes what they are looking at.  The *version* of a site is the id of its last event
+(0 for none).
+
+A committed event is durable: the database runs in WAL mode with ``synchronous=FULL``, and
+:func:`append` returns only after ``COMMIT``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .errors import ConflictError, InputError, NotFoundError
+from .models import Correction
+from .project import Project
+
+Anchors = dict[int, tuple[float, float]]
+Diff = dict[int, tuple[tuple[float, float] | None, tuple[float, float] | None]]
+
+
+@dataclass
+class State:
+    """The anchors after a prefix of the log, with the undo and redo stacks."""
+
+    anchors: Anchors = field(default_factory=dict)
+    undo: list[tuple[int, Diff]] = field(default_factory=list)
+    redo: list[tuple[int, Diff]] = field(default_factory=list)
+    snapshots: dict[int, Anchors] = field(default_factory=dict)
+    version: int = 0
+
+
+def _apply(anchors: Anchors, diff: Diff, *, reverse: bool = False) -> None:
+    for p, (old, new) in diff.items():
+        value = old if reverse else new
+        if value is None:
+            anchors.pop(p, None)
+        else:
+            anchors[p] = value
+
+
+def replay(events: list[Correction]) -> State:
+    """The state implied by ``events`` (in id order).
+
+    Examples
+    --------
+    >>> ev = [Correction(1, "", "a", "move", 5, None, (1.0, 2.0), None),
+    ...       Correction(2, "", "a", "move", 9, None, (3.0, 4.0), None),
+    ...       Correction(3, "", "a", "undo", None, None, None, None)]
+    >>> replay(ev).anchors
+    {5: (1.0, 2.0)}
+    >>> replay(ev + [Correction(4, "", "a", "redo", None, None, None, None)]).anchors
+    {5: (1.0, 2.0), 9: (3.0, 4.0)}
+    """
+    st = State()
+    for ev in events:
+        diff: Diff | None = None
+        if ev.kind == "move":
+            assert ev.point is not None and ev.to_xy is not None
+            diff = {ev.point: (st.anchors.get(ev.point), ev.to_xy)}
+        elif ev.kind == "reset":
+            assert ev.point is not None
+            diff = {ev.point: (st.anchors.get(ev.point), None)}
+        elif ev.kind == "restore":
+            target = st.snapshots.get(ev.target or 0, {}) if ev.target else {}
+            keys = set(target) | set(st.anchors)
+            diff = {p: (st.anchors.get(p), target.get(p)) for p in keys
+                    if st.anchors.get(p) != target.get(p)}
+        elif ev.kind == "undo" and st.undo:
+            eid, d = st.undo.pop()
+            _apply(st.anchors, d, reverse=True)
+            st.redo.append((eid, d))
+        elif ev.kind == "redo" and st.redo:
+            eid, d = st.redo.pop()
+            _apply(st.anchors, d)
+            st.undo.append((eid, d))
+        if diff is not None:
+            _apply(st.anchors, diff)
+            st.undo.append((ev.id, diff))
+            st.redo.clear()
+        st.snapshots[ev.id] = dict(st.anchors)
+        st.version = ev.id
+    return st
+
+
+def events(project: Project) -> list[Correction]:
+    """The whole log, oldest first."""
+    rows = project.db.execute("SELECT * FROM events ORDER BY id").fetchall()
+    return [_row(r) for r in rows]
+
+
+def _row(r: Any) -> Correction:
+    fx = None if r["from_x"] is None else (r["from_x"], r["from_y"])
+    tx = None if r["to_x"] is None else (r["to_x"], r["to_y"])
+    return Correction(r["id"], r["ts"], r["user"], r["kind"], r["point"], fx, tx, r["target"])
+
+
+def version(project: Project) -> int:
+    """The site's correction version: the id of its last event (0 when there is none)."""
+    return int(project.db.execute("SELECT COALESCE(MAX(id), 0) FROM events").fetchone()[0])
+
+
+def state(project: Project) -> State:
+    """The current state (anchors, undo/redo stacks) of ``project``."""
+    return replay(events(project))
+
+
+def _check_xy(x: Any, y: Any) -> tuple[float, float]:
+    try:
+        fx, fy = float(x), float(y)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"position must be two numbers, got {x!r}, {y!r}") from exc
+    if not (math.isfinite(fx) and math.isfinite(fy)):
+        raise InputError(f"position must be finite, got {fx!r}, {fy!r}")
+    if abs(fx) > 1e8 or abs(fy) > 1e8:
+        raise InputError(f"position {fx}, {fy} is implausibly far from the site (> 100,000 km)")
+    return fx, fy
+
+
+def append(
+    project: Project,
+    kind: str,
+    *,
+    user: str,
+    base_version: int | None,
+    point: int | None = None,
+    to: tuple[Any, Any] | None = None,
+    target: int | None = None,
+) -> Correction:
+    """Validate and append one event; return it once it is committed (durable).
+
+    ``base_version`` is the version the client saw; when it is not the current version the
+    event is refused with :class:`ConflictError` and nothing changes.  ``None`` skips the check
+    (the CLI acting on the newest state).
+    """
+    if kind not in ("move", "reset", "undo", "redo", "restore"):
+        raise InputError(f"unknown correction kind {kind!r}")
+    user = (user or "anonymous").strip()[:64] or "anonymous"
+    to_xy = _check_xy(*to) if to is not None else None
+    with project.transaction() as db:
+        current = int(db.execute("SELECT COALESCE(MAX(id), 0) FROM events").fetchone()[0])
+        if base_version is not None and int(base_version) != current:
+            raise ConflictError(
+                f"the traverse changed since you loaded it (your version {base_version}, "
+                f"current {current}): someone else corrected it; refresh and try again",
+                current_version=current,
+            )
+        evs = [_row(r) for r in db.execute("SELECT * FROM events ORDER BY id")]
+        st = replay(evs)
+        n = int(db.execute("SELECT COUNT(*) FROM traverse_points").fetchone()[0])
+        from_xy: tuple[float, float] | None = None
+        if kind in ("move", "reset"):
+            if point is None or not (0 <= int(point) < n):
+                raise NotFoundError(f"no traverse location {point!r} (the traverse has {n})")
+            point = int(point)
+            from_xy = st.anchors.get(point)
+            if from_xy is None:
+                from_xy = _current_position(db, st.anchors, point)
+            if kind == "move" and to_xy is None:
+                raise InputError("a move needs a position")
+            if kind == "reset" and point not in st.anchors:
+                raise InputError(f"location {point} has no correction to reset")
+        elif kind == "undo" and not st.undo:
+            raise InputError("nothing to undo")
+        elif kind == "redo" and not st.redo:
+            raise InputError("nothing to redo")
+        elif kind == "restore":
+            if target is None or not (0 <= int(target) <= current):
+                raise NotFoundError(f"no version {target!r} to restore (current is {current})")
+            target = int(target)
+        cur = db.execute(
+            "INSERT INTO events (user, kind, point, from_x, from_y, to_x, to_y, target) "
+            "VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+            (user, kind, point, *(from_xy or (None, None)), *(to_xy or (None, None)), target),
+        )
+        row = db.execute("SELECT * FROM events WHERE id = ?", (cur.lastrowid,)).fetchone()
+    return _row(row)
+
+
+def _current_position(db: Any, anchors: Anchors, point: int) -> tuple[float, float]:
+    """Where ``point`` is drawn now (reported position stretched by the current anchors)."""
+    xy = _reported(db)
+    pos = corrected_positions(xy, anchors)
+    return float(pos[point, 0]), float(pos[point, 1])
+
+
+def _reported(db: Any) -> np.ndarray:
+    rows = db.execute("SELECT x, y FROM traverse_points ORDER BY idx").fetchall()
+    return np.array([tuple(r) for r in rows], dtype=np.float64).reshape(-1, 2)
+
+
+def corrected_positions(reported: np.ndarray, anchors: Anchors) -> np.ndarray:
+    """The corrected path: the fabric stretch of ``reported`` through ``anchors``."""
+    if reported.shape[0] == 0:
+        return reported.copy()
+    if not anchors:
+        return reported.copy()
+    from .fabric import stretch
+
+    return np.asarray(stretch(reported, anchors), dtype=np.float64)
+
+
+def current_positions(project: Project) -> tuple[np.ndarray, Anchors]:
+    """``(positions (n, 2), anchors)``: the corrected path of ``project`` and its anchors."""
+    anchors = state(project).anchors
+    xy = _reported(project.db)
+    return corrected_positions(xy, anchors), anchors
+
+
+def history(project: Project, point: int | None = None) -> list[dict[str, Any]]:
+    """The log as JSON-ready dicts (optionally only the events naming ``point``)."""
+    out = []
+    for e in events(project):
+        if point is not None and e.point != point:
+            continue
+        out.append({"id": e.id, "ts": e.ts, "user": e.user, "kind": e.kind, "point": e.point,
+                    "from": list(e.from_xy) if e.from_xy else None,
+                    "to": list(e.to_xy) if e.to_xy else None, "target": e.target})
+    return out

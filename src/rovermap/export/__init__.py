@@ -1,0 +1,313 @@
+"""GIS export of the traverse: KML (Google Earth's Mars mode), GeoJSON, GeoPackage and CSV.
+
+The paper's GIS section (section V) delivers corrected traverse paths to Google Earth's Mars mode
+as KML and notes that the same data "is also useful in other GIS tools such as ESRI ArcGIS";
+this package writes the corrected path (or, with ``original=True``, the reported one) as a line
+plus one point per Navcam location (a traverse point with ``pairs >= 3``), with its sol, site,
+drive, pair count and whether the location carries a correction (an *anchor*).
+
+Coordinates are Mars planetocentric longitude (east, -180..180 as returned by
+:meth:`rovermap.body.SiteFrame.to_lonlat`) and latitude in degrees on the body's sphere
+(IAU Mars 2000/2015 sphere, radius 3,396,190 m, CRS ``IAU_2015:49900``):
+
+* **KML** (:mod:`.kml`): ``hint="target=mars"`` on the root element, so Google Earth shows the
+  file on Mars; ``lon,lat`` coordinates; ``ExtendedData`` with the attributes.
+* **GeoPackage** (:mod:`.vector`): two layers, ``traverse`` (one LineString) and ``locations``
+  (Points), both in ``IAU_2015:49900`` (written into ``gpkg_spatial_ref_sys`` with organisation
+  ``IAU_2015``, code 49900, and the Mars sphere's WKT).
+* **GeoJSON** (:mod:`.vector`): RFC 7946 says GeoJSON coordinates are WGS 84.  There is no
+  standard way to say "Mars", so we write Mars lon/lat (in RFC 7946's axis order) and name the
+  CRS with the pre-RFC top-level ``"crs"`` member (``urn:ogc:def:crs:IAU_2015::49900``), exactly
+  as GDAL writes a non-WGS 84 GeoJSON; GDAL/QGIS honour it, strict RFC 7946 readers will draw
+  the path at the same lon/lat on Earth.
+* **CSV** (:mod:`.vector`): one row per traverse point (or per location with
+  ``locations_only``): ``idx, sol, site, drive, x, y, lon, lat, pairs, corrected``; ``x``/``y``
+  are site metres (x east, y north).
+
+Every file is written to a temporary name in the target folder and renamed into place, so an
+interrupted export never leaves a half-written file.
+
+Examples
+--------
+>>> sorted(FORMATS)
+['csv', 'geojson', 'gpkg', 'kml']
+>>> FORMATS["kml"].media_type
+'application/vnd.google-earth.kml+xml'
+"""
+
+from __future__ import annotations
+
+import errno
+import os
+import re
+import tempfile
+import uuid
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..body import SiteFrame
+from ..errors import DiskSpaceError, InputError, InputNotFoundError, NotFoundError
+from ..project import Project
+from ..types import XY, FloatArray
+
+LOCATION_MIN_PAIRS = 3
+"""A traverse point with at least this many Navcam stereo pairs is a Navcam location."""
+
+MARS_CRS_URN = "urn:ogc:def:crs:IAU_2015::49900"
+
+
+@dataclass(frozen=True)
+class Format:
+    """An export format: file extension and HTTP media type."""
+
+    name: str
+    ext: str
+    media_type: str
+
+
+FORMATS: dict[str, Format] = {
+    "kml": Format("kml", ".kml", "application/vnd.google-earth.kml+xml"),
+    "geojson": Format("geojson", ".geojson", "application/geo+json"),
+    "gpkg": Format("gpkg", ".gpkg", "application/geopackage+sqlite3"),
+    "csv": Format("csv", ".csv", "text/csv"),
+}
+
+
+@dataclass(frozen=True)
+class ExportData:
+    """Everything a writer needs, already in both site metres and Mars lon/lat.
+
+    Arrays have one entry per traverse point; ``locations`` indexes the Navcam locations
+    (``pairs >= 3``).  ``corrected[i]`` is True when point ``i`` is an anchor (a location the
+    user moved).  ``which`` is ``"corrected"`` or ``"reported"``: the path ``xy`` holds.
+    """
+
+    frame: SiteFrame
+    site_name: str
+    which: str
+    xy: FloatArray
+    lon: FloatArray
+    lat: FloatArray
+    sol: np.ndarray
+    site: np.ndarray
+    drive: np.ndarray
+    pairs: np.ndarray
+    corrected: np.ndarray
+    locations: np.ndarray
+    locations_only: bool = False
+
+    def __len__(self) -> int:
+        return int(self.xy.shape[0])
+
+    @property
+    def crs_wkt(self) -> str:
+        """WKT of the body's geographic CRS (what every export's coordinates are in)."""
+        return str(self.frame.body.crs.to_wkt())
+
+    @property
+    def title(self) -> str:
+        return f"{self.site_name}: {self.which} traverse"
+
+    def row(self, i: int) -> dict[str, Any]:
+        """The attributes of point ``i`` as plain Python values."""
+        return {
+            "idx": int(i), "sol": int(self.sol[i]), "site": int(self.site[i]),
+            "drive": int(self.drive[i]), "pairs": int(self.pairs[i]),
+            "corrected": bool(self.corrected[i]),
+            "x": float(self.xy[i, 0]), "y": float(self.xy[i, 1]),
+            "lon": float(self.lon[i]), "lat": float(self.lat[i]),
+        }
+
+    def location_name(self, i: int) -> str:
+        parts = []
+        if self.sol[i] >= 0:
+            parts.append(f"Sol {int(self.sol[i])}")
+        if self.site[i] >= 0:
+            parts.append(f"site {int(self.site[i])}")
+        if self.drive[i] >= 0:
+            parts.append(f"drive {int(self.drive[i])}")
+        name = ", ".join(parts) if parts else f"Location {i}"
+        return name[0].upper() + name[1:]
+
+
+def _corrected(project: Project) -> tuple[FloatArray, dict[int, XY]]:
+    """The corrected path and its anchors, or the reported path and no anchors.
+
+    Uses :func:`rovermap.corrections.current_positions`; while that module does not exist
+    yet, the corrected path is the reported one.
+    """
+    try:
+        from ..corrections import current_positions
+    except ImportError as exc:
+        if getattr(exc, "name", None) not in (None, "rovermap.corrections"):
+            raise
+        trav = project.traverse()
+        xy = np.zeros((0, 2)) if trav is None else trav.xy
+        return np.asarray(xy, dtype=np.float64), {}
+    pos, anchors = current_positions(project)
+    return np.asarray(pos, dtype=np.float64), {int(k): v for k, v in anchors.items()}
+
+
+def collect(
+    project: Project,
+    *,
+    positions: Any = None,
+    anchors: Mapping[int, XY] | None = None,
+    original: bool = False,
+    locations_only: bool = False,
+) -> ExportData:
+    """Gather the traverse, the path to write and its lon/lat from ``project``.
+
+    ``positions`` (n, 2) site metres overrides the corrected path (its ``anchors`` default to
+    none); without it the corrected path comes from :func:`_corrected`.  With ``original`` the
+    reported path is written; the ``corrected`` flags still say which locations are anchored.
+    """
+    frame = project.require_site()
+    trav = project.traverse()
+    if trav is None or len(trav) == 0:
+        raise NotFoundError(f"{project.root}: no traverse to export; import one first "
+                            "(`rovermap traverse add`)")
+    n = len(trav)
+    if positions is None:
+        pos, anc = _corrected(project)
+        if anchors is None:
+            anchors = anc
+    else:
+        pos = np.asarray(positions, dtype=np.float64)
+    if anchors is None:
+        anchors = {}
+    if pos.shape != (n, 2):
+        raise InputError(f"positions must have shape ({n}, 2) like the traverse, got {pos.shape}")
+    if original:
+        pos = trav.xy
+    if not np.isfinite(pos).all():
+        raise InputError("the traverse positions to export contain NaN or infinite values")
+    pos = np.array(pos, dtype=np.float64)
+    lon, lat = frame.to_lonlat(pos[:, 0], pos[:, 1])
+    corrected = np.zeros(n, dtype=bool)
+    for k in anchors:
+        if 0 <= int(k) < n:
+            corrected[int(k)] = True
+    name = project.get_meta("site_name") or project.root.resolve().name or "site"
+    return ExportData(
+        frame=frame, site_name=str(name), which="reported" if original else "corrected",
+        xy=pos, lon=np.asarray(lon, dtype=np.float64).reshape(n),
+        lat=np.asarray(lat, dtype=np.float64).reshape(n),
+        sol=trav.sol, site=trav.site, drive=trav.drive, pairs=trav.pairs, corrected=corrected,
+        locations=np.flatnonzero(trav.pairs >= LOCATION_MIN_PAIRS),
+        locations_only=locations_only,
+    )
+
+
+def check_format(fmt: str) -> Format:
+    """The :class:`Format` named ``fmt`` (case-insensitive), or InputError."""
+    f = FORMATS.get(str(fmt).lower().lstrip("."))
+    if f is None:
+        raise InputError(f"unknown export format {fmt!r}; choose one of {', '.join(FORMATS)}")
+    return f
+
+
+def format_from_path(path: str | os.PathLike[str]) -> str:
+    """The format implied by a file name's extension (``.json`` counts as GeoJSON)."""
+    suffix = Path(path).suffix.lower()
+    for f in FORMATS.values():
+        if suffix == f.ext:
+            return f.name
+    if suffix == ".json":
+        return "geojson"
+    raise InputError(f"{path}: cannot tell the export format from the extension {suffix!r}; "
+                     f"pass --format ({', '.join(FORMATS)})")
+
+
+def default_filename(data: ExportData, fmt: str) -> str:
+    """``<site>-traverse-<corrected|reported>[-locations].<ext>`` with a file-safe site name."""
+    safe = re.sub(r"[^A-Za-z0-9._-]+", "_", data.site_name).strip("._") or "site"
+    tail = "-locations" if data.locations_only else ""
+    return f"{safe}-traverse-{data.which}{tail}{check_format(fmt).ext}"
+
+
+def _writer(fmt: str) -> Callable[[ExportData, Path], None]:
+    from . import kml, vector
+
+    return {"kml": kml.write_kml, "geojson": vector.write_geojson,
+            "gpkg": vector.write_gpkg, "csv": vector.write_csv}[fmt]
+
+
+def write_atomic(path: Path, write: Callable[[Path], None]) -> Path:
+    """Call ``write(tmp)`` on a temporary sibling of ``path``, then rename it to ``path``."""
+    path = Path(path)
+    if path.is_dir():
+        raise InputError(f"{path}: is a folder; give a file name to export to")
+    parent = path.parent
+    if not parent.is_dir():
+        raise InputNotFoundError(f"{path}: the folder {parent} does not exist")
+    # Keep the real extension last: some GDAL drivers check it.
+    tmp = parent / f".{path.stem}.{uuid.uuid4().hex[:8]}.tmp{path.suffix}"
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    except OSError as exc:
+        if exc.errno == errno.ENOSPC:
+            raise DiskSpaceError(f"{path}: not enough disk space; nothing was written") from exc
+        if isinstance(exc, PermissionError):
+            raise InputError(f"{path}: cannot write here ({exc.strerror})") from exc
+        raise
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return path
+
+
+def export_traverse(
+    project: Project,
+    path: str | os.PathLike[str],
+    fmt: str,
+    *,
+    positions: Any = None,
+    original: bool = False,
+    anchors: Mapping[int, XY] | None = None,
+    locations_only: bool = False,
+) -> Path:
+    """Write the corrected (or, with ``original``, the reported) traverse to ``path``.
+
+    ``fmt`` is ``kml``, ``geojson``, ``gpkg`` or ``csv``.  ``positions`` is the corrected path
+    in site metres, shape (n, 2) (default: the project's current corrections, with their
+    anchors); ``anchors`` marks which locations are corrected.  ``locations_only`` leaves out
+    the line (and, in CSV, the non-location rows).  Returns ``path``.
+    """
+    f = check_format(fmt)
+    data = collect(project, positions=positions, anchors=anchors, original=original,
+                   locations_only=locations_only)
+    write = _writer(f.name)
+    return write_atomic(Path(path), lambda tmp: write(data, tmp))
+
+
+def export_bytes(
+    project: Project,
+    fmt: str,
+    *,
+    positions: Any = None,
+    original: bool = False,
+    anchors: Mapping[int, XY] | None = None,
+    locations_only: bool = False,
+) -> tuple[bytes, str, str]:
+    """The export as ``(bytes, media_type, filename)`` for an HTTP download."""
+    f = check_format(fmt)
+    data = collect(project, positions=positions, anchors=anchors, original=original,
+                   locations_only=locations_only)
+    write = _writer(f.name)
+    with tempfile.TemporaryDirectory(prefix="rovermap-export-") as d:
+        out = Path(d) / f"export{f.ext}"
+        write(data, out)
+        body = out.read_bytes()
+    return body, f.media_type, default_filename(data, f.name)
+
+
+__all__ = [
+    "FORMATS", "LOCATION_MIN_PAIRS", "ExportData", "Format", "check_format", "collect",
+    "default_filename", "export_bytes", "export_traverse", "format_from_path", "write_atomic",
+]

@@ -1,0 +1,342 @@
+"""The fabric stretch: move a reported traverse so it passes through corrected anchors.
+
+Paper section III.B ("Fabric Stretch correction algorithm").  The user drags a Navcam location
+``B`` to its true place; the path points back to the previous corrected location ``A`` (or the
+start) and forward to the next one (or the end) follow "as if laid out on a piece of fabric that
+is stretched in the direction of AB and rotated".
+
+The maths
+---------
+*Anchors* are the start of the traverse (an implicit anchor at its reported position, unless it
+is corrected) and every corrected location.  Between consecutive anchors ``a < b`` with reported
+positions ``Oa, Ob`` and corrected positions ``Ca, Cb``, write ``d = Ob - Oa``, ``e = Cb - Ca``,
+``u = d / |d|``, ``k = |e| / |d|`` and ``R`` the rotation taking the direction of ``d`` to that of
+``e``.  Every point ``i`` in ``[a, b]`` with ``v = Oi - Oa`` moves to::
+
+    S_i = Ca + R (v + (k - 1) (v . u) u)                              (rotation + stretch)
+
+the unique rotation-plus-stretch-along-``d`` taking ``Oa`` to ``Ca`` and ``Ob`` to ``Cb``.  It is
+exactly what the paper's per-drag-event sequence accumulates (rotate about ``A`` by ``-theta1``,
+stretch along ``AB_orig`` so that ``|AB_prev|`` becomes ``|AB_curr|``, rotate by ``theta2``):
+each event undoes the previous rotation, multiplies the stretch factor along ``AB_orig`` and
+applies the new rotation, so the result depends only on the reported path and the final anchor
+positions, not on the order of the corrections or on the intermediate drag positions.  Points
+after the last anchor ``m`` move rigidly with it: ``P_i = Oi + (Cm - Om)``.
+
+Short chords (the robustness rule)
+----------------------------------
+On a real traverse the chord ``|d|`` can be tiny compared with the path driven between the
+anchors: an out-and-back drive, a turn in place, a drive lost to 100 % slip.  Then ``k`` and the
+direction of ``d`` are dominated by noise: a correction ``delta = e - d`` of a few metres rotates
+and stretches points ``r`` metres from ``A`` by about ``|delta| r / |d|``, flinging them hundreds
+of metres away.  The fallback that cannot amplify is the *arc-length translation*, which moves
+point ``i`` by the anchors' corrections interpolated along the driven path::
+
+    Q_i = Oi + (1 - t_i) (Ca - Oa) + t_i (Cb - Ob) = Ca + v + t_i (e - d),
+    t_i = (s_i - s_a) / (s_b - s_a)          (s = cumulative reported path length)
+
+(``t_i`` counts rows instead when the path between the anchors has zero length).  With
+``rho = |d| / (s_b - s_a)`` (1 for a straight drive, near 0 for out-and-back) each segment uses::
+
+    P_i = w S_i + (1 - w) Q_i,    w = smoothstep((rho - rho_lo) / (rho_hi - rho_lo))
+
+and ``w = 0`` whenever ``|d| < 1e-6 m`` (then ``u`` and ``R`` do not exist).  Both ``S`` and ``Q``
+take ``Oa -> Ca`` and ``Ob -> Cb``, so anchors land exactly for every ``w``; ``w`` depends only on
+the reported path, so path independence still holds; no step divides by a length that can be
+zero, so finite input never gives NaN.  The thresholds ``(rho_lo, rho_hi) = (0.3, 0.7)``
+(:data:`CHORD_RATIO`) were chosen on Spirit's traverse (``benchmarks/fabric_accuracy.py``, which
+prints the sweep): below a chord ratio of about 0.3 the literal formula is worse than the
+translation on Spirit's out-and-back and turn-in-place sites, above about 0.7 it is better.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from .errors import InputError
+from .types import FloatArray
+
+CHORD_RATIO: tuple[float, float] = (0.3, 0.7)
+"""``(rho_lo, rho_hi)``: chord/path-length ratios between which the stretch blends in."""
+
+MIN_CHORD_M = 1e-6
+"""Chords shorter than this (metres) use the arc-length translation only."""
+
+__all__ = [
+    "CHORD_RATIO",
+    "MIN_CHORD_M",
+    "anchor_arrays",
+    "restretch_around",
+    "segment_bounds",
+    "stretch",
+    "stretch_segment",
+    "translate_only",
+]
+
+
+def _as_path(reported: Any) -> FloatArray:
+    try:
+        p = np.asarray(reported, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"reported path is not numeric: {exc}") from None
+    if p.ndim != 2 or p.shape[1] != 2:
+        raise InputError(f"reported path must have shape (n, 2), got {p.shape}")
+    if not np.isfinite(p).all():
+        bad = int(np.nonzero(~np.isfinite(p).all(axis=1))[0][0])
+        raise InputError(f"reported path has a non-finite position at index {bad}")
+    return p
+
+
+def anchor_arrays(
+    reported: Any, anchors: Mapping[int, Any]
+) -> tuple[FloatArray, np.ndarray, FloatArray]:
+    """Validate ``(reported, anchors)``; return the path, sorted anchor indices and positions.
+
+    The start of the traverse is added as an implicit anchor at its reported position unless
+    ``anchors`` corrects index 0.  Raises :class:`~rovermap.errors.InputError` for a path that is
+    not ``(n, 2)`` and finite, an anchor index outside ``[0, n)`` or a non-finite anchor.
+
+    Examples
+    --------
+    >>> p, idx, xy = anchor_arrays([[0, 0], [1, 0], [2, 0]], {2: (2, 1)})
+    >>> idx.tolist(), xy.tolist()
+    ([0, 2], [[0.0, 0.0], [2.0, 1.0]])
+    """
+    p = _as_path(reported)
+    n = p.shape[0]
+    idx: list[int] = []
+    xy: list[tuple[float, float]] = []
+    for key, val in anchors.items():
+        if isinstance(key, bool) or not isinstance(key, (int, np.integer)):
+            raise InputError(f"anchor index {key!r} is not an integer")
+        i = int(key)
+        if not 0 <= i < n:
+            raise InputError(f"anchor index {i} out of range for a path of {n} points")
+        try:
+            ax, ay = (float(c) for c in val)
+        except (TypeError, ValueError):
+            raise InputError(f"anchor {i}: position {val!r} is not an (x, y) pair") from None
+        if not (np.isfinite(ax) and np.isfinite(ay)):
+            raise InputError(f"anchor {i}: position {val!r} is not finite")
+        idx.append(i)
+        xy.append((ax, ay))
+    order = np.argsort(np.asarray(idx, dtype=np.int64), kind="stable")
+    ia = np.asarray(idx, dtype=np.int64)[order]
+    ca = np.asarray(xy, dtype=np.float64).reshape(-1, 2)[order]
+    if n and (ia.size == 0 or ia[0] != 0):
+        ia = np.concatenate([[0], ia])
+        ca = np.concatenate([p[:1], ca])
+    return p, ia, ca
+
+
+def segment_bounds(n: int, anchor_indices: Any) -> np.ndarray:
+    """Segment id of every point: ``j`` for ``anchor[j] <= i < anchor[j + 1]``.
+
+    ``anchor_indices`` must be sorted and start at 0; the last id covers the points after the
+    last anchor (they move rigidly with it).
+
+    Examples
+    --------
+    >>> segment_bounds(6, [0, 2, 4]).tolist()
+    [0, 0, 1, 1, 2, 2]
+    """
+    a = np.asarray(anchor_indices, dtype=np.int64)
+    return np.searchsorted(a, np.arange(n, dtype=np.int64), side="right") - 1
+
+
+def _smoothstep(x: FloatArray) -> FloatArray:
+    x = np.clip(x, 0.0, 1.0)
+    return x * x * (3.0 - 2.0 * x)
+
+
+def _weights(chord: FloatArray, length: FloatArray, ratio: tuple[float, float]) -> FloatArray:
+    lo, hi = ratio
+    rho = np.where(length > 0, chord / np.where(length > 0, length, 1.0), 1.0)
+    if hi <= lo:
+        w = (rho >= lo).astype(np.float64)
+    else:
+        w = _smoothstep((rho - lo) / (hi - lo))
+    return np.where(chord < MIN_CHORD_M, 0.0, w)
+
+
+def stretch(
+    reported: Any,
+    anchors: Mapping[int, Any],
+    *,
+    chord_ratio: tuple[float, float] = CHORD_RATIO,
+) -> FloatArray:
+    """The corrected path: the fabric stretch of ``reported`` through ``anchors``.
+
+    ``reported`` is ``(n, 2)`` site metres; ``anchors`` maps a point index to its corrected
+    ``(x, y)``.  Every segment between consecutive anchors gets the rotation + stretch along its
+    reported chord (paper III.B), blended with the arc-length translation where the chord is
+    short compared with the driven path (``chord_ratio``; ``(0, 0)`` gives the literal formula
+    wherever the chord is longer than :data:`MIN_CHORD_M`).  See the module docstring for the
+    maths.  Fully vectorised: cost O(n + anchors).
+
+    Examples
+    --------
+    A straight 10 m drive east whose end is found 2 m further and 2 m north; the midpoint
+    follows, and the point after the last anchor moves with it:
+
+    >>> p = [[0, 0], [5, 0], [10, 0], [11, 0]]
+    >>> stretch(p, {2: (12, 2)}).round(6).tolist()
+    [[0.0, 0.0], [6.0, 1.0], [12.0, 2.0], [13.0, 2.0]]
+
+    An out-and-back drive (chord 0) falls back to the arc-length translation:
+
+    >>> stretch([[0, 0], [5, 0], [0, 0]], {2: (0, 2)}).round(6).tolist()
+    [[0.0, 0.0], [5.0, 1.0], [0.0, 2.0]]
+    """
+    p, ia, ca = anchor_arrays(reported, anchors)
+    n = p.shape[0]
+    out = np.empty_like(p)
+    if n == 0:
+        return out
+    m = ia.size
+    oa = p[ia]
+    corr = ca - oa  # correction at each anchor
+    seg = segment_bounds(n, ia)
+    # cumulative reported path length
+    steps = np.hypot(*np.diff(p, axis=0).T)
+    s = np.concatenate([[0.0], np.cumsum(steps)])
+    # per segment (m - 1 real segments); the tail after the last anchor is a translation
+    if m > 1:
+        d = oa[1:] - oa[:-1]
+        e = ca[1:] - ca[:-1]
+        dl = np.hypot(d[:, 0], d[:, 1])
+        el = np.hypot(e[:, 0], e[:, 1])
+        length = s[ia[1:]] - s[ia[:-1]]
+        w = _weights(dl, length, chord_ratio)
+        safe = dl >= MIN_CHORD_M
+        dls = np.where(safe, dl, 1.0)
+        u = d / dls[:, None]
+        k = np.where(safe, el / dls, 1.0)
+        # rotation from d to e: angle of e minus angle of d (identity when e = 0)
+        cos = np.where(el > 0, (d[:, 0] * e[:, 0] + d[:, 1] * e[:, 1]), 1.0)
+        sin = np.where(el > 0, (d[:, 0] * e[:, 1] - d[:, 1] * e[:, 0]), 0.0)
+        nrm = np.hypot(cos, sin)
+        nrm = np.where(nrm > 0, nrm, 1.0)
+        cos = np.where(safe, cos / nrm, 1.0)
+        sin = np.where(safe, sin / nrm, 0.0)
+    inner = seg < m - 1
+    j = seg[inner]
+    jt = seg[~inner]
+    out[~inner] = p[~inner] + corr[jt]
+    if m > 1 and j.size:
+        v = p[inner] - oa[j]
+        uj = u[j]
+        dot = (v * uj).sum(axis=1) * (k[j] - 1.0)
+        sx = v[:, 0] + dot * uj[:, 0]
+        sy = v[:, 1] + dot * uj[:, 1]
+        c, sn = cos[j], sin[j]
+        rx = c * sx - sn * sy
+        ry = sn * sx + c * sy
+        lj = length[j]
+        ii = np.nonzero(inner)[0]
+        t = np.where(lj > 0, (s[ii] - s[ia[j]]) / np.where(lj > 0, lj, 1.0),
+                     (ii - ia[j]) / (ia[j + 1] - ia[j]))
+        de = e[j] - d[j]
+        qx = v[:, 0] + t * de[:, 0]
+        qy = v[:, 1] + t * de[:, 1]
+        wj = w[j]
+        out[inner, 0] = ca[j, 0] + wj * rx + (1.0 - wj) * qx
+        out[inner, 1] = ca[j, 1] + wj * ry + (1.0 - wj) * qy
+    out[ia] = ca  # anchors land exactly
+    return out
+
+
+def stretch_segment(
+    reported: FloatArray,
+    oa_idx: int,
+    ob_idx: int | None,
+    ca: Any,
+    cb: Any,
+    *,
+    chord_ratio: tuple[float, float] = CHORD_RATIO,
+) -> FloatArray:
+    """Corrected positions of points ``oa_idx .. ob_idx - 1`` (or to the end when ``ob_idx`` is
+    None: a rigid translation) for anchors at ``oa_idx -> ca`` and ``ob_idx -> cb``.
+
+    ``reported`` must already be validated (finite ``(n, 2)``).  This is one segment of
+    :func:`stretch`, for incremental updates (:func:`restretch_around`).
+
+    Examples
+    --------
+    >>> p = np.array([[0.0, 0.0], [5.0, 0.0], [10.0, 0.0]])
+    >>> stretch_segment(p, 0, 2, (0, 0), (12, 2)).round(6).tolist()
+    [[0.0, 0.0], [6.0, 1.0]]
+    """
+    if ob_idx is None:
+        seg = reported[oa_idx:]
+        return seg + (np.asarray(ca, dtype=np.float64) - reported[oa_idx])
+    seg = reported[oa_idx:ob_idx + 1]
+    res = stretch(seg, {0: tuple(ca), len(seg) - 1: tuple(cb)}, chord_ratio=chord_ratio)
+    return res[:-1]
+
+
+def restretch_around(
+    reported: FloatArray,
+    corrected: FloatArray,
+    anchor_idx: np.ndarray,
+    anchor_xy: FloatArray,
+    moved: int,
+    *,
+    chord_ratio: tuple[float, float] = CHORD_RATIO,
+) -> tuple[int, int]:
+    """Recompute, in place in ``corrected``, the two segments touching anchor number ``moved``.
+
+    ``anchor_idx`` (sorted, starting at 0) and ``anchor_xy`` are the full anchor arrays as
+    returned by :func:`anchor_arrays`, already holding the anchor's new position; ``moved`` is
+    a position in them.  Only the points between the previous and the next anchor change (all
+    points after ``moved`` when it is the last anchor).  Returns the changed index range
+    ``[lo, hi)``.  Same result as :func:`stretch` on the whole path, at the cost of two segments.
+
+    Examples
+    --------
+    >>> p = np.array([[0.0, 0], [5, 0], [10, 0], [15, 0], [20, 0]])
+    >>> idx, xy = np.array([0, 2, 4]), np.array([[0.0, 0], [10, 0], [20, 0]])
+    >>> out = p.copy()
+    >>> xy[1] = (10, 2)
+    >>> restretch_around(p, out, idx, xy, 1)
+    (0, 4)
+    >>> out[:, 1].round(6).tolist()
+    [0.0, 1.0, 2.0, 1.0, 0.0]
+    """
+    n = reported.shape[0]
+    m = anchor_idx.size
+    if not 0 <= moved < m:
+        raise InputError(f"anchor number {moved} out of range for {m} anchors")
+    for j in (moved - 1, moved):
+        if j < 0:
+            continue
+        a = int(anchor_idx[j])
+        if j + 1 < m:
+            b = int(anchor_idx[j + 1])
+            corrected[a:b] = stretch_segment(reported, a, b, anchor_xy[j], anchor_xy[j + 1],
+                                             chord_ratio=chord_ratio)
+        else:
+            corrected[a:] = stretch_segment(reported, a, None, anchor_xy[j], None)
+    lo = int(anchor_idx[max(moved - 1, 0)])
+    hi = int(anchor_idx[moved + 1]) if moved + 1 < m else n
+    return lo, hi
+
+
+def translate_only(reported: Any, anchors: Mapping[int, Any]) -> FloatArray:
+    """The reference correction: every point moves with its previous anchor.
+
+    ``P_i = Oi + (Ca - Oa)`` for the last anchor ``a <= i`` (the start is an implicit anchor).
+
+    Examples
+    --------
+    >>> translate_only([[0, 0], [5, 0], [10, 0]], {1: (5, 1)}).tolist()
+    [[0.0, 0.0], [5.0, 1.0], [10.0, 1.0]]
+    """
+    p, ia, ca = anchor_arrays(reported, anchors)
+    if p.shape[0] == 0:
+        return p.copy()
+    seg = segment_bounds(p.shape[0], ia)
+    return p + (ca - p[ia])[seg]

@@ -1,0 +1,92 @@
+"""Fixtures shared by the whole suite: small projects, a real server in a subprocess."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import httpx
+import numpy as np
+import pytest
+
+from rovermap.body import SiteFrame
+from rovermap.models import Traverse
+from rovermap.project import Project
+
+SHARED = Path(__file__).resolve().parents[2] / "shared"
+REALDATA = SHARED / "realdata"
+
+
+def realdata(rel: str) -> Path:
+    """A file of ../shared/realdata, or skip the test with a clear reason."""
+    p = REALDATA / rel
+    if not p.exists():
+        pytest.skip(f"real data {p} is not here (a clone outside the workspace has no ../shared)")
+    return p
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@contextlib.contextmanager
+def running_server(data: Path, *, port: int | None = None, workers: int = 1,
+                   env: dict[str, str] | None = None) -> Iterator[str]:
+    """Start ``rovermap serve`` on ``data`` in a subprocess; yield its base URL."""
+    port = port or free_port()
+    cmd = [sys.executable, "-m", "rovermap", "--data", str(data), "serve", "--port", str(port),
+           "--workers", str(workers)]
+    proc = subprocess.Popen(cmd, env={**os.environ, **(env or {})},
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    url = f"http://127.0.0.1:{port}"
+    try:
+        deadline = time.monotonic() + 30
+        while True:
+            if proc.poll() is not None:
+                out = proc.stdout.read().decode() if proc.stdout else ""
+                raise RuntimeError(f"server exited with {proc.returncode}:\n{out}")
+            try:
+                if httpx.get(f"{url}/api/site", timeout=1).status_code == 200:
+                    break
+            except httpx.HTTPError:
+                pass
+            if time.monotonic() > deadline:
+                raise RuntimeError("server did not start within 30 s")
+            time.sleep(0.1)
+        yield url
+    finally:
+        if proc.poll() is None:
+            proc.terminate()
+            try:
+                proc.wait(10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+        if proc.stdout:
+            proc.stdout.close()
+
+
+def make_project(root: Path, n: int = 200, seed: int = 0) -> Project:
+    """A small project: a site at Meridiani, a wiggly reported traverse, Navcam every 10."""
+    rng = np.random.default_rng(seed)
+    p = Project(root)
+    p.set_site(SiteFrame.from_reference(-1.9462, 354.4734), name="Test site")
+    steps = rng.normal(0.0, 0.2, (n, 2)) + np.array([1.0, 0.3])
+    xy = np.cumsum(steps, axis=0) - steps[0]
+    pairs = np.where(np.arange(n) % 10 == 9, 4, 0)
+    p.set_traverse(Traverse.from_xy(xy, sol=np.arange(n) // 20 + 1, site=np.arange(n) // 50 + 1,
+                                    drive=np.arange(n) % 50, pairs=pairs))
+    return p
+
+
+@pytest.fixture
+def project(tmp_path: Path) -> Project:
+    return make_project(tmp_path / "site")

@@ -1,0 +1,194 @@
+/**
+ * @module layers
+ * One `ol/layer/Tile` per layer of `GET /api/layers` (a TileGrid built from its pyramid.json)
+ * and the layer list: visibility, opacity and order, persisted with `PATCH /api/layers/{id}`.
+ */
+import TileLayer from 'ol/layer/Tile.js';
+import XYZ from 'ol/source/XYZ.js';
+import TileGrid from 'ol/tilegrid/TileGrid.js';
+import { gridOptions } from './tilegrid.js';
+import * as api from './api/client.js';
+
+/**
+ * A tile source for a pyramid.
+ * @param {any} info           The pyramid.json.
+ * @param {string} url         The `{z}/{x}/{y}` URL template.
+ * @param {import('ol/proj/Projection.js').default} projection
+ * @param {number} [dx=0]      Shift (mosaics are stored relative to their location).
+ * @param {number} [dy=0]
+ * @returns {XYZ}
+ */
+export function pyramidSource(info, url, projection, dx = 0, dy = 0) {
+  return new XYZ({
+    url,
+    projection,
+    tileGrid: new TileGrid(gridOptions(info, dx, dy)),
+    crossOrigin: null,
+    transition: 0,
+    wrapX: false,
+  });
+}
+
+/**
+ * Turn off image smoothing when the view is zoomed in past one screen pixel per layer pixel
+ * (basemap pixels stay crisp above 100 %).
+ * @param {TileLayer<any>} layer
+ * @param {number} fullResolution  The layer's metres per pixel at its finest level.
+ */
+export function crispWhenMagnified(layer, fullResolution) {
+  layer.on('prerender', (e) => {
+    const fs = e.frameState;
+    const ctx = /** @type {CanvasRenderingContext2D} */ (e.context);
+    if (fs && ctx && 'imageSmoothingEnabled' in ctx) {
+      ctx.imageSmoothingEnabled = fs.viewState.resolution >= fullResolution * 0.999;
+    }
+  });
+}
+
+/**
+ * Build the tile layer of one `/api/layers` entry.
+ * @param {any} entry  `{id, name, kind, position, visible, opacity, info, tile_url}`.
+ * @param {import('ol/proj/Projection.js').default} projection
+ * @returns {TileLayer<XYZ>}
+ */
+export function tileLayer(entry, projection) {
+  const layer = new TileLayer({
+    source: pyramidSource(entry.info, entry.tile_url, projection),
+    visible: entry.visible,
+    opacity: entry.opacity,
+    zIndex: entry.position,
+    extent: entry.info.extent,
+    preload: 1,
+    properties: { id: entry.id, name: entry.name, kind: entry.kind },
+  });
+  crispWhenMagnified(layer, entry.info.resolution);
+  return layer;
+}
+
+/**
+ * The layer list panel.  Rows are drawn top layer first.
+ */
+export class LayerList {
+  /**
+   * @param {HTMLElement} element  Where the list goes.
+   * @param {any[]} entries        `/api/layers`, bottom first.
+   * @param {Map<string, TileLayer<any>>} byId
+   * @param {(msg: string) => void} onError
+   */
+  constructor(element, entries, byId, onError) {
+    this.element = element;
+    this.entries = entries.map((e) => ({ ...e }));
+    this.byId = byId;
+    this.onError = onError;
+    this.render();
+  }
+
+  /** Redraw the rows. */
+  render() {
+    const el = this.element;
+    el.replaceChildren();
+    const sorted = [...this.entries].sort((a, b) => b.position - a.position);
+    sorted.forEach((e, k) => {
+      const row = document.createElement('li');
+      row.className = 'rm-layer';
+      row.dataset.layer = e.id;
+      const vis = document.createElement('input');
+      vis.type = 'checkbox';
+      vis.checked = e.visible;
+      vis.title = 'Visible';
+      vis.className = 'rm-layer-visible';
+      vis.addEventListener('change', () => this.update(e, { visible: vis.checked }));
+      const name = document.createElement('span');
+      name.className = 'rm-layer-name';
+      name.textContent = `${e.name} (${e.kind})`;
+      const op = document.createElement('input');
+      op.type = 'range';
+      op.min = '0';
+      op.max = '1';
+      op.step = '0.05';
+      op.value = String(e.opacity);
+      op.title = 'Opacity';
+      op.className = 'rm-layer-opacity';
+      op.addEventListener('input', () => this.byId.get(e.id)?.setOpacity(Number(op.value)));
+      op.addEventListener('change', () => this.update(e, { opacity: Number(op.value) }));
+      const up = button('▲', 'Move up', 'rm-layer-up', k === 0, () => this.move(e, +1));
+      const down = button('▼', 'Move down', 'rm-layer-down', k === sorted.length - 1,
+        () => this.move(e, -1));
+      row.append(vis, name, op, up, down);
+      el.append(row);
+    });
+  }
+
+  /**
+   * Apply and persist a change of one layer.
+   * @param {any} entry
+   * @param {{visible?: boolean, opacity?: number, position?: number}} fields
+   */
+  async update(entry, fields) {
+    Object.assign(entry, fields);
+    this.apply(entry);
+    try {
+      Object.assign(entry, await api.patchLayer(entry.id, fields));
+    } catch (err) {
+      this.onError(`Could not save layer ${entry.name}: ${/** @type {Error} */ (err).message}`);
+    }
+  }
+
+  /**
+   * Swap a layer with its neighbour above (+1) or below (-1).
+   * @param {any} entry
+   * @param {number} dir
+   */
+  async move(entry, dir) {
+    const sorted = [...this.entries].sort((a, b) => a.position - b.position);
+    const i = sorted.indexOf(entry);
+    const other = sorted[i + dir];
+    if (!other) {
+      return;
+    }
+    const [pa, pb] = [entry.position, other.position];
+    entry.position = pb;
+    other.position = pa;
+    this.apply(entry);
+    this.apply(other);
+    this.render();
+    try {
+      await api.patchLayer(entry.id, { position: pb });
+      await api.patchLayer(other.id, { position: pa });
+    } catch (err) {
+      this.onError(`Could not save the layer order: ${/** @type {Error} */ (err).message}`);
+    }
+  }
+
+  /**
+   * Push an entry's state into its OpenLayers layer.
+   * @param {any} e
+   */
+  apply(e) {
+    const layer = this.byId.get(e.id);
+    if (layer) {
+      layer.setVisible(e.visible);
+      layer.setOpacity(e.opacity);
+      layer.setZIndex(e.position);
+    }
+  }
+}
+
+/**
+ * @param {string} text
+ * @param {string} title
+ * @param {string} className
+ * @param {boolean} disabled
+ * @param {() => void} onClick
+ * @returns {HTMLButtonElement}
+ */
+function button(text, title, className, disabled, onClick) {
+  const b = document.createElement('button');
+  b.type = 'button';
+  b.textContent = text;
+  b.title = title;
+  b.className = className;
+  b.disabled = disabled;
+  b.addEventListener('click', onClick);
+  return b;
+}
