@@ -1,0 +1,71 @@
+/**
+ * @module places
+ * Place names (`GET /api/places`): science targets and named features drawn as labelled icons
+ * (paper II).
+ */
+import Feature from 'ol/Feature.js';
+import Point from 'ol/geom/Point.js';
+import VectorLayer from 'ol/layer/Vector.js';
+import VectorSource from 'ol/source/Vector.js';
+import { Style, Text, Fill, Stroke, RegularShape } from 'ol/style.js';
+
+/** z-index of the place layer (above the traverse line, below tool marks). */
+export const PLACES_Z = 2500;
+
+/**
+ * Icon per place kind: a triangle for targets, a circle-ish octagon for the rest.
+ * @param {string} kind
+ * @returns {RegularShape}
+ */
+function icon(kind) {
+  const target = kind === 'target';
+  return new RegularShape({
+    points: target ? 3 : 8,
+    radius: target ? 7 : 5,
+    fill: new Fill({ color: target ? '#ff5252' : '#69f0ae' }),
+    stroke: new Stroke({ color: '#000', width: 1 }),
+  });
+}
+
+/** @type {Object<string, RegularShape>} */
+const icons = {};
+
+/**
+ * @param {import('ol/Feature.js').FeatureLike} f
+ * @returns {Style}
+ */
+function placeStyle(f) {
+  const kind = f.get('kind') || 'feature';
+  icons[kind] ??= icon(kind);
+  return new Style({
+    image: icons[kind],
+    text: new Text({
+      text: f.get('name'),
+      offsetY: -14,
+      font: '600 12px system-ui, sans-serif',
+      fill: new Fill({ color: '#fff' }),
+      stroke: new Stroke({ color: 'rgba(0,0,0,0.85)', width: 3 }),
+      overflow: true,
+    }),
+  });
+}
+
+/**
+ * The place layer.
+ * @param {any[]} places  `[{name, kind, x, y, lon, lat, props}]`.
+ * @returns {VectorLayer<VectorSource>}
+ */
+export function placesLayer(places) {
+  const features = places.map((p) => {
+    const f = new Feature({ geometry: new Point([p.x, p.y]), name: p.name, kind: p.kind });
+    f.set('place', p);
+    return f;
+  });
+  return new VectorLayer({
+    source: new VectorSource({ features }),
+    style: placeStyle,
+    zIndex: PLACES_Z,
+    declutter: false,
+    properties: { id: 'places', name: 'Place names' },
+  });
+}
