@@ -29,8 +29,9 @@ from PIL import Image
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from rovermap.deploy import nginx_config  # noqa: E402
 from tests.conftest import free_port, make_project, running_server  # noqa: E402
+
+from rovermap.deploy import nginx_config  # noqa: E402
 
 LUA = """
 local paths = {}
@@ -128,7 +129,8 @@ def main() -> None:
                 results[f"rovermap serve --workers {workers}"] = wrk(url, script, duration)
 
         ref = results["nginx"]["rps"]
-        print(f"{'server':<28} {'req/s':>10} {'p50 ms':>8} {'p99 ms':>8} {'x nginx':>8} {'non-2xx':>8}")
+        cols = ("req/s", "p50 ms", "p99 ms", "x nginx", "non-2xx")
+        print(f"{'server':<28} {cols[0]:>10}" + "".join(f" {c:>8}" for c in cols[1:]))
         for name, r in results.items():
             print(f"{name:<28} {r['rps']:>10.0f} {r['p50']:>8.2f} {r['p99']:>8.2f} "
                   f"{r['rps'] / ref:>8.3f} {r['errors']:>8.0f}")

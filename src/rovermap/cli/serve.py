@@ -14,7 +14,8 @@ from .options import handle_errors, main, open_project
               help="Listen address (127.0.0.1: this machine only).")
 @click.option("--port", default=8000, show_default=True, type=int)
 @click.option("--workers", default=min(2, os.cpu_count() or 1), show_default=True,
-              type=click.IntRange(1, 64), help="Worker processes (tile throughput scales with cores).")
+              type=click.IntRange(1, 64),
+              help="Worker processes (tile throughput scales with cores).")
 @click.pass_context
 @handle_errors
 def serve(ctx: click.Context, host: str, port: int, workers: int) -> None:
