@@ -1,0 +1,78 @@
+"""Vector traverse readers (GeoJSON, KML, shapefile, GeoPackage) through pyogrio.
+
+Each point feature is one traverse row; a line feature gives one row per vertex (a vertex equal
+to the previous row's position, as where consecutive line records meet, is dropped).  Feature
+properties become columns, matched as in :mod:`.tables`.  Coordinates are read in the CRS the
+file carries (a shapefile's ``.prj``, a GeoPackage's SRS); GeoJSON and KML can only say
+"WGS 84", which on Mars means "lon/lat degrees", so they are read as lon/lat on the site's body.
+``--crs`` overrides the file's CRS.
+"""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyogrio
+import shapely
+
+from ..errors import InputError
+from .tables import Table
+
+DRIVERS = {"geojson": "GeoJSON", "kml": "KML", "shp": "ESRI Shapefile", "gpkg": "GPKG"}
+
+
+def read_vector(path: Path, fmt: str) -> Table:
+    """Read the first layer of a vector file into a :class:`Table`."""
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            meta, _fids, wkb, values = pyogrio.raw.read(path)
+    except Exception as exc:  # pyogrio raises DataSourceError, DataLayerError, ...
+        raise InputError(f"{path}: cannot read as {fmt}: {exc}") from None
+    names = [str(f) for f in meta["fields"]]
+    n = 0 if wkb is None else len(wkb)
+    if n == 0:
+        raise InputError(f"{path}: no features")
+    geoms = shapely.from_wkb(wkb)
+    cols: dict[str, list[Any]] = {name: [] for name in names}
+    where: list[str] = []
+    xy: list[tuple[float, float]] = []
+    zs: list[float] = []
+    for i in range(n):
+        g = geoms[i]
+        label = f"feature {i + 1}"
+        if g is None or g.is_empty:
+            raise InputError(f"{path}: {label}: no geometry")
+        if g.geom_type in ("MultiPoint", "MultiLineString"):
+            parts = list(g.geoms)
+        else:
+            parts = [g]
+        coords: list[np.ndarray] = []
+        for part in parts:
+            if part.geom_type not in ("Point", "LineString"):
+                raise InputError(f"{path}: {label}: {g.geom_type} geometry is not a traverse "
+                                 "(points or lines)")
+            coords.append(shapely.get_coordinates(part, include_z=True))
+        c = np.concatenate(coords)
+        for k, (a, b, z) in enumerate(c):
+            if xy and k == 0 and part.geom_type == "LineString" and (a, b) == xy[-1]:
+                continue
+            xy.append((float(a), float(b)))
+            zs.append(float(z))
+            where.append(label if len(c) == 1 else f"{label} vertex {k + 1}")
+            for j, name in enumerate(names):
+                cols[name].append(_py(values[j][i]))
+    arr = np.asarray(xy, dtype=np.float64)
+    z = np.asarray(zs, dtype=np.float64)
+    crs = meta.get("crs")
+    return Table(path, cols, where, geom=arr, geom_z=z if np.isfinite(z).any() else None,
+                 geom_crs=crs, kind=fmt)
+
+
+def _py(v: Any) -> Any:
+    if isinstance(v, np.generic):
+        return v.item()
+    return v

@@ -1,0 +1,169 @@
+/**
+ * @module details
+ * The location details panel (`GET /api/locations/{idx}`): sol, site/drive, stereo pairs,
+ * reported and corrected position (both ways), the correction history, observations and plans;
+ * typed position entry (site metres or lon/lat), reset, and "Show only this mosaic".
+ */
+import { siteToLonLat, lonLatToSite } from './coords.js';
+import { formatSite, formatLonLat } from './format.js';
+
+/**
+ * @typedef {Object} DetailsCallbacks
+ * @property {(idx: number, x: number, y: number) => void} move   Typed position entry.
+ * @property {(idx: number) => void} reset                        Remove the correction.
+ * @property {(idx: number, only: boolean) => void} showOnly      "Show only this mosaic".
+ * @property {() => void} close
+ */
+
+/**
+ * @param {string} tag
+ * @param {Object<string, string>} [attrs]
+ * @param {(Node | string)[]} [children]
+ * @returns {HTMLElement}
+ */
+function el(tag, attrs = {}, children = []) {
+  const e = document.createElement(tag);
+  for (const [k, v] of Object.entries(attrs)) {
+    if (k === 'class') {
+      e.className = v;
+    } else {
+      e.setAttribute(k, v);
+    }
+  }
+  e.append(...children);
+  return e;
+}
+
+/** The details panel. */
+export class DetailsPanel {
+  /**
+   * @param {HTMLElement} element
+   * @param {import('./coords.js').Frame} frame
+   * @param {DetailsCallbacks} callbacks
+   */
+  constructor(element, frame, callbacks) {
+    this.element = element;
+    this.frame = frame;
+    this.cb = callbacks;
+    /** @type {any} The location shown. */
+    this.loc = null;
+    /** @type {boolean} "Show only this mosaic" state, kept across reloads. */
+    this.only = false;
+  }
+
+  /**
+   * Show a location.
+   * @param {any} loc  `GET /api/locations/{idx}`.
+   */
+  show(loc) {
+    if (!this.loc || this.loc.idx !== loc.idx) {
+      this.only = false;
+    }
+    this.loc = loc;
+    const f = this.frame;
+    const both = (/** @type {number[]} */ p) =>
+      `${formatSite(p[0], p[1])} | ${formatLonLat(...siteToLonLat(f, p[0], p[1]))}`;
+    const dl = el('dl', { class: 'rm-facts' });
+    const fact = (/** @type {string} */ k, /** @type {string} */ v, /** @type {string} */ c) =>
+      dl.append(el('dt', {}, [k]), el('dd', { class: c }, [v]));
+    fact('Sol', String(loc.sol), 'd-sol');
+    fact('Site / drive', `${loc.site} / ${loc.drive}`, 'd-sitedrive');
+    fact('Stereo pairs', String(loc.pairs), 'd-pairs');
+    fact('Reported', both(loc.reported), 'd-reported');
+    fact('Corrected', both(loc.corrected) + (loc.anchored ? '' : ' (not corrected here)'),
+      'd-corrected');
+
+    const xIn = el('input', { type: 'number', step: '0.01', class: 'd-x', 'aria-label': 'x (m)',
+      value: loc.corrected[0].toFixed(2) });
+    const yIn = el('input', { type: 'number', step: '0.01', class: 'd-y', 'aria-label': 'y (m)',
+      value: loc.corrected[1].toFixed(2) });
+    const [lon, lat] = siteToLonLat(f, loc.corrected[0], loc.corrected[1]);
+    const lonIn = el('input', { type: 'number', step: '0.0000001', class: 'd-lon',
+      'aria-label': 'lon (°E)', value: lon.toFixed(7) });
+    const latIn = el('input', { type: 'number', step: '0.0000001', class: 'd-lat',
+      'aria-label': 'lat (°)', value: lat.toFixed(7) });
+    const num = (/** @type {HTMLElement} */ i) => Number(/** @type {HTMLInputElement} */ (i).value);
+    const moveXY = el('button', { type: 'button', class: 'd-move-xy' }, ['Move']);
+    moveXY.addEventListener('click', () => {
+      if (Number.isFinite(num(xIn)) && Number.isFinite(num(yIn))) {
+        this.cb.move(loc.idx, num(xIn), num(yIn));
+      }
+    });
+    const moveLL = el('button', { type: 'button', class: 'd-move-lonlat' }, ['Move']);
+    moveLL.addEventListener('click', () => {
+      if (Number.isFinite(num(lonIn)) && Number.isFinite(num(latIn))) {
+        const [x, y] = lonLatToSite(f, num(lonIn), num(latIn));
+        this.cb.move(loc.idx, x, y);
+      }
+    });
+    for (const i of [xIn, yIn, lonIn, latIn]) {
+      i.addEventListener('keydown', (e) => e.stopPropagation());
+    }
+    const entry = el('div', { class: 'rm-entry' }, [
+      el('div', {}, ['x ', xIn, ' y ', yIn, ' m ', moveXY]),
+      el('div', {}, ['lon ', lonIn, ' lat ', latIn, ' ° ', moveLL]),
+    ]);
+    const reset = el('button', { type: 'button', class: 'd-reset' }, ['Reset correction']);
+    /** @type {HTMLButtonElement} */ (reset).disabled = !loc.anchored;
+    reset.addEventListener('click', () => this.cb.reset(loc.idx));
+
+    const parts = [
+      el('header', {}, [
+        el('h2', {}, [`Location ${loc.idx}`]),
+        (() => {
+          const b = el('button', { type: 'button', class: 'd-close', title: 'Close' }, ['×']);
+          b.addEventListener('click', () => this.cb.close());
+          return b;
+        })(),
+      ]),
+      dl, entry, reset,
+    ];
+    if (loc.mosaic) {
+      const cb = /** @type {HTMLInputElement} */ (el('input', { type: 'checkbox',
+        class: 'd-only' }));
+      cb.checked = this.only;
+      cb.addEventListener('change', () => {
+        this.only = cb.checked;
+        this.cb.showOnly(loc.idx, cb.checked);
+      });
+      parts.push(el('label', { class: 'rm-only' }, [cb, ' Show only this mosaic']));
+    }
+    const hist = el('ol', { class: 'd-history' });
+    for (const h of loc.history || []) {
+      const to = h.to ? formatSite(h.to[0], h.to[1]) : '—';
+      hist.append(el('li', {}, [`${h.ts} ${h.user}: ${h.kind} → ${to}`]));
+    }
+    parts.push(el('h3', {}, ['Correction history']),
+      (loc.history || []).length ? hist : el('p', { class: 'd-history' }, ['none']));
+    const meta = el('ul', { class: 'd-meta' });
+    for (const m of loc.meta || []) {
+      meta.append(el('li', {}, [el('b', {}, [m.kind]), ': ', describe(m.data)]));
+    }
+    parts.push(el('h3', {}, ['Observations and plans']),
+      (loc.meta || []).length ? meta : el('p', { class: 'd-meta' }, ['none']));
+    this.element.replaceChildren(...parts);
+    this.element.hidden = false;
+    this.element.dataset.idx = String(loc.idx);
+  }
+
+  hide() {
+    this.loc = null;
+    this.only = false;
+    this.element.hidden = true;
+    this.element.replaceChildren();
+    delete this.element.dataset.idx;
+  }
+}
+
+/**
+ * One line of text for a metadata record.
+ * @param {any} data
+ * @returns {string}
+ */
+export function describe(data) {
+  if (data === null || typeof data !== 'object') {
+    return String(data);
+  }
+  return Object.entries(data).map(([k, v]) =>
+    `${k}: ${typeof v === 'object' ? JSON.stringify(v) : v}`).join('; ');
+}
