@@ -7,9 +7,15 @@ from pathlib import Path
 
 import click
 
-from ..export import FORMATS, collect, default_filename, export_bytes, export_traverse
-from ..export import format_from_path as _format_from_path
 from ..errors import InputError
+from ..export import (
+    FORMATS,
+    collect,
+    default_filename,
+    export_bytes,
+    format_from_path,
+    write_export,
+)
 from .options import handle_errors, main, open_project
 
 
@@ -35,7 +41,7 @@ def export_cmd(ctx: click.Context, fmt: str | None, original: bool, locations_on
         if output is None or str(output) == "-":
             raise InputError("give --format (kml, geojson, gpkg or csv) or an -o file name "
                              "with one of their extensions")
-        fmt = _format_from_path(output)
+        fmt = format_from_path(output)
     fmt = fmt.lower()
     project = open_project(ctx, create=False)
     if output is not None and str(output) == "-":
@@ -44,10 +50,9 @@ def export_cmd(ctx: click.Context, fmt: str | None, original: bool, locations_on
         sys.stdout.buffer.write(body)
         sys.stdout.buffer.flush()
         return
+    data = collect(project, original=original, locations_only=locations_only)
     if output is None:
-        data = collect(project, original=original, locations_only=locations_only)
         output = Path(default_filename(data, fmt))
-    out = export_traverse(project, output, fmt, original=original,
-                          locations_only=locations_only)
+    out = write_export(data, output, fmt)
     click.echo(f"wrote {out} ({fmt}, {'reported' if original else 'corrected'} traverse)",
                err=True)

@@ -145,13 +145,9 @@ def band_rms(lam_lo: float, lam_hi: float, *, hurst: float = HURST) -> float:
     1.5
     """
 
-    def var(lo: float, hi: float) -> float:
-        return (lo ** (2 * hurst)) - 0.0 if hi == math.inf else lo ** (2 * hurst) - 0.0
-
     def v(lo: float, hi: float) -> float:  # variance ~ lam_hi^2H - lam_lo^2H
         return hi ** (2 * hurst) - lo ** (2 * hurst)
 
-    del var
     return RMS_1KM * math.sqrt(max(v(lam_lo, lam_hi), 0.0) / v(0.01, 1000.0))
 
 

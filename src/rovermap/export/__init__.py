@@ -282,7 +282,12 @@ def export_traverse(
     f = check_format(fmt)
     data = collect(project, positions=positions, anchors=anchors, original=original,
                    locations_only=locations_only)
-    write = _writer(f.name)
+    return write_export(data, path, f.name)
+
+
+def write_export(data: ExportData, path: str | os.PathLike[str], fmt: str) -> Path:
+    """Write already collected ``data`` to ``path`` in ``fmt`` (atomically); returns ``path``."""
+    write = _writer(check_format(fmt).name)
     return write_atomic(Path(path), lambda tmp: write(data, tmp))
 
 
@@ -310,4 +315,5 @@ def export_bytes(
 __all__ = [
     "FORMATS", "LOCATION_MIN_PAIRS", "ExportData", "Format", "check_format", "collect",
     "default_filename", "export_bytes", "export_traverse", "format_from_path", "write_atomic",
+    "write_export",
 ]

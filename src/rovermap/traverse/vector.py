@@ -19,7 +19,9 @@ import pyogrio
 import shapely
 
 from ..errors import InputError
-from .tables import Table
+from .tables import Table, norm
+
+MER_REQUIRED = ("site", "drive", "rawx", "rawy", "correctedx", "correctedy")
 
 DRIVERS = {"geojson": "GeoJSON", "kml": "KML", "shp": "ESRI Shapefile", "gpkg": "GPKG"}
 
@@ -41,30 +43,37 @@ def read_vector(path: Path, fmt: str) -> Table:
     where: list[str] = []
     xy: list[tuple[float, float]] = []
     zs: list[float] = []
+    per_feature = {norm(c) for c in names} >= set(MER_REQUIRED)  # attributes carry positions
     for i in range(n):
         g = geoms[i]
         label = f"feature {i + 1}"
+        if per_feature:
+            where.append(label)
+            for j, name in enumerate(names):
+                cols[name].append(_py(values[j][i]))
+            continue
         if g is None or g.is_empty:
             raise InputError(f"{path}: {label}: no geometry")
-        if g.geom_type in ("MultiPoint", "MultiLineString"):
-            parts = list(g.geoms)
-        else:
-            parts = [g]
-        coords: list[np.ndarray] = []
+        parts = list(g.geoms) if g.geom_type in ("MultiPoint", "MultiLineString") else [g]
+        rows: list[tuple[float, float, float]] = []
         for part in parts:
             if part.geom_type not in ("Point", "LineString"):
                 raise InputError(f"{path}: {label}: {g.geom_type} geometry is not a traverse "
                                  "(points or lines)")
-            coords.append(shapely.get_coordinates(part, include_z=True))
-        c = np.concatenate(coords)
-        for k, (a, b, z) in enumerate(c):
-            if xy and k == 0 and part.geom_type == "LineString" and (a, b) == xy[-1]:
-                continue
-            xy.append((float(a), float(b)))
-            zs.append(float(z))
-            where.append(label if len(c) == 1 else f"{label} vertex {k + 1}")
+            c = shapely.get_coordinates(part, include_z=True)
+            for k, (a, b, z) in enumerate(c):
+                prev = rows[-1][:2] if rows else (xy[-1] if xy else None)
+                if part.geom_type == "LineString" and k == 0 and prev == (a, b):
+                    continue
+                rows.append((float(a), float(b), float(z)))
+        for k, (a, b, z) in enumerate(rows):
+            xy.append((a, b))
+            zs.append(z)
+            where.append(label if len(rows) == 1 else f"{label} vertex {k + 1}")
             for j, name in enumerate(names):
                 cols[name].append(_py(values[j][i]))
+    if per_feature:
+        return Table(path, cols, where, geom_crs=meta.get("crs"), kind=fmt)
     arr = np.asarray(xy, dtype=np.float64)
     z = np.asarray(zs, dtype=np.float64)
     crs = meta.get("crs")

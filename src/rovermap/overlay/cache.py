@@ -1,0 +1,330 @@
+"""Mask source and result cache of the dynamic overlay (paper, section III.C).
+
+**Masks.**  The culler needs every candidate tile's data mask (``alpha > 0``) without fetching
+the tile.  :func:`build_masks` precomputes them once per mosaic into ``masks.npz`` beside its
+``pyramid.json``: for every tile file present its ``(z, x, y)``, whether it has any data, and
+for those with data a packed bitmask (``np.packbits``) of ``tile_size / factor`` cells a side.
+With ``factor > 1`` a cell of the ``may`` mask is set if *any* pixel under it has data and a cell
+of the ``sure`` mask if *all* do (an upper and a lower bound, see :mod:`.cull`).  The file is
+written to a temporary name and renamed.  :class:`MaskStore` loads the files lazily, keeps the
+most recently used mosaics in an LRU and rebuilds a file that is missing or older than its
+pyramid.
+
+**Plans.**  :class:`OverlayCache` keeps one plan per map tile ``(z, x, y)`` together with the
+*signature* it was computed for (each candidate mosaic's point, layer, draw order and position).
+A plan is served only when the signature still matches, so a stale plan is never returned; and
+:meth:`OverlayCache.invalidate_mosaic` drops, when a mosaic is reordered, dragged or added, just
+the plans of the map tiles meeting its old or new footprint.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections import OrderedDict
+from collections.abc import Hashable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from PIL import Image
+
+from ..errors import InputError, InputNotFoundError
+from .cull import BoolArray, binarize
+from .index import Bounds, MapGrid, PlacedMosaic, check_info, intersects, level_tiles
+
+MASKS_NAME = "masks.npz"
+MASKS_FORMAT = 1
+
+
+def downsample_masks(mask: BoolArray, factor: int) -> tuple[BoolArray, BoolArray]:
+    """``(may, sure)``: per ``factor x factor`` block, any pixel valid / all pixels valid.
+
+    Examples
+    --------
+    >>> m = np.zeros((4, 4), bool); m[:2, :2] = True; m[2, 2] = True
+    >>> may, sure = downsample_masks(m, 2)
+    >>> may.tolist(), sure.tolist()
+    ([[True, False], [False, True]], [[True, False], [False, False]])
+    """
+    if factor == 1:
+        return mask, mask
+    n = mask.shape[0]
+    if n % factor or mask.shape[1] != n:
+        raise InputError(f"mask of shape {mask.shape} cannot be reduced by {factor}")
+    b = mask.reshape(n // factor, factor, n // factor, factor)
+    return b.any(axis=(1, 3)), b.all(axis=(1, 3))
+
+
+def _read_mask(path: Path, info: Mapping[str, Any], z: int, x: int, y: int) -> BoolArray:
+    ts = int(info["tile_size"])
+    try:
+        with Image.open(path) as im:
+            im.load()
+            a = np.asarray(im.convert("RGBA") if "A" in im.getbands() or im.mode == "P" else im)
+    except OSError as e:
+        raise InputError(f"{path}: not a readable tile image ({e})") from e
+    if a.shape[:2] != (ts, ts):
+        raise InputError(f"{path}: tile is {a.shape[1]}x{a.shape[0]}, pyramid.json says {ts}")
+    mask = binarize(a)
+    if a.ndim == 2 or a.shape[2] == 3:  # no alpha (JPEG): valid where the image is
+        k = 2 ** (int(info["max_zoom"]) - z)
+        w = -(-int(info["width"]) // k) - x * ts
+        h = -(-int(info["height"]) // k) - y * ts
+        mask[max(h, 0):, :] = False
+        mask[:, max(w, 0):] = False
+    return mask
+
+
+def _pyramid_text(pyramid_dir: Path) -> str:
+    p = pyramid_dir / "pyramid.json"
+    try:
+        return p.read_text()
+    except FileNotFoundError as e:
+        raise InputNotFoundError(f"{p}: no pyramid here (incomplete or missing)") from e
+
+
+def build_masks(pyramid_dir: str | os.PathLike[str], factor: int = 1) -> Path:
+    """Write ``masks.npz`` for the pyramid in ``pyramid_dir`` (module docstring); return it.
+
+    Keys: ``tiles`` (n, 3) int32 ``z, x, y`` of the tile files present; ``nonempty`` (n,)
+    bool; ``may`` and ``sure`` (k, ceil(s*s/8)) uint8 packed masks of the k non-empty tiles
+    (``s = tile_size / factor``); ``factor``, ``tile_size``, ``format``; ``pyramid`` the
+    pyramid.json text the masks were built from.
+    """
+    d = Path(pyramid_dir)
+    text = _pyramid_text(d)
+    try:
+        info = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise InputError(f"{d / 'pyramid.json'}: not JSON ({e})") from e
+    check_info(info, str(d / "pyramid.json"))
+    ts = int(info["tile_size"])
+    if factor < 1 or ts % factor:
+        raise InputError(f"mask factor {factor} must divide the tile size {ts}")
+    tiles: list[tuple[int, int, int]] = []
+    nonempty: list[bool] = []
+    may: list[np.ndarray] = []
+    sure: list[np.ndarray] = []
+    pattern = str(info["path"])
+    for z in range(int(info["max_zoom"]) + 1):
+        nx, ny = level_tiles(info, z)
+        for y in range(ny):
+            for x in range(nx):
+                p = d / pattern.format(z=z, x=x, y=y)
+                if not p.exists():
+                    continue
+                m = _read_mask(p, info, z, x, y)
+                tiles.append((z, x, y))
+                nonempty.append(bool(m.any()))
+                if nonempty[-1]:
+                    a, s = downsample_masks(m, factor)
+                    may.append(np.packbits(a.ravel()))
+                    sure.append(np.packbits(s.ravel()))
+    nbytes = -(-(ts // factor) ** 2 // 8)
+    out = d / MASKS_NAME
+    tmp = d / f".{MASKS_NAME}.{os.getpid()}.tmp.npz"
+    np.savez_compressed(
+        tmp,
+        tiles=np.array(tiles, dtype=np.int32).reshape(-1, 3),
+        nonempty=np.array(nonempty, dtype=bool),
+        may=np.array(may, dtype=np.uint8).reshape(-1, nbytes),
+        sure=np.array(sure, dtype=np.uint8).reshape(-1, nbytes),
+        factor=np.int32(factor), tile_size=np.int32(ts), format=np.int32(MASKS_FORMAT),
+        pyramid=np.array(text),
+    )
+    os.replace(tmp, out)
+    return out
+
+
+@dataclass
+class MosaicMasks:
+    """The loaded ``masks.npz`` of one mosaic."""
+
+    path: Path
+    factor: int
+    cells: int
+    rows: dict[tuple[int, int, int], int]
+    """(z, x, y) -> row in ``may``/``sure`` for non-empty tiles, -1 for empty tile files."""
+    may: np.ndarray
+    sure: np.ndarray
+    nbytes_file: int
+
+    @classmethod
+    def load(cls, path: Path) -> MosaicMasks:
+        with np.load(path) as f:
+            tiles = f["tiles"]
+            nonempty = f["nonempty"]
+            rows: dict[tuple[int, int, int], int] = {}
+            k = 0
+            for t, ne in zip(tiles.tolist(), nonempty.tolist(), strict=True):
+                rows[(t[0], t[1], t[2])] = k if ne else -1
+                k += int(ne)
+            factor = int(f["factor"])
+            return cls(path, factor, int(f["tile_size"]) // factor, rows,
+                       f["may"], f["sure"], path.stat().st_size)
+
+    def exists(self, z: int, x: int, y: int) -> bool:
+        return (z, x, y) in self.rows
+
+    def tile(self, z: int, x: int, y: int) -> tuple[BoolArray, BoolArray] | None:
+        """``(may, sure)`` masks of a tile, None when it has no data or no file."""
+        i = self.rows.get((z, x, y), -1)
+        if i < 0:
+            return None
+        n = self.cells
+        may = np.unpackbits(self.may[i], count=n * n).reshape(n, n).view(bool)
+        if self.factor == 1:
+            return may, may
+        sure = np.unpackbits(self.sure[i], count=n * n).reshape(n, n).view(bool)
+        return may, sure
+
+
+class MaskStore:
+    """Loads ``masks.npz`` files lazily (building missing or stale ones with ``factor``) and
+    keeps the ``capacity`` most recently used mosaics in memory."""
+
+    def __init__(self, capacity: int = 512, factor: int = 1) -> None:
+        self.capacity = capacity
+        self.factor = factor
+        self._lru: OrderedDict[Path, MosaicMasks] = OrderedDict()
+        self.loads = 0
+        self.builds = 0
+
+    def masks(self, pyramid_dir: Path) -> MosaicMasks:
+        m = self._lru.get(pyramid_dir)
+        if m is not None:
+            self._lru.move_to_end(pyramid_dir)
+            return m
+        path = pyramid_dir / MASKS_NAME
+        if not self._fresh(path, pyramid_dir):
+            build_masks(pyramid_dir, self.factor)
+            self.builds += 1
+        m = MosaicMasks.load(path)
+        self.loads += 1
+        self._lru[pyramid_dir] = m
+        while len(self._lru) > self.capacity:
+            self._lru.popitem(last=False)
+        return m
+
+    def _fresh(self, path: Path, pyramid_dir: Path) -> bool:
+        try:
+            if path.stat().st_mtime_ns < (pyramid_dir / "pyramid.json").stat().st_mtime_ns:
+                return False
+            with np.load(path) as f:
+                return (int(f["format"]) == MASKS_FORMAT and int(f["factor"]) == self.factor
+                        and str(f["pyramid"]) == _pyramid_text(pyramid_dir))
+        except (OSError, KeyError, ValueError):
+            return False
+
+    def forget(self, pyramid_dir: Path) -> None:
+        self._lru.pop(pyramid_dir, None)
+
+    def tile(self, mosaic: PlacedMosaic, z: int, x: int, y: int
+             ) -> tuple[BoolArray, BoolArray] | None:
+        if mosaic.pyramid_dir is None:
+            raise InputError(f"mosaic {mosaic.point} has no pyramid folder")
+        return self.masks(mosaic.pyramid_dir).tile(z, x, y)
+
+    def exists(self, mosaic: PlacedMosaic, z: int, x: int, y: int) -> bool:
+        if mosaic.pyramid_dir is None:
+            return False
+        return self.masks(mosaic.pyramid_dir).exists(z, x, y)
+
+
+TileKey = tuple[int, int, int]
+
+
+class OverlayCache:
+    """Plans per map tile, valid for one signature; hit/miss counters; spatial invalidation.
+
+    Examples
+    --------
+    >>> c = OverlayCache(MapGrid())
+    >>> c.get((15, 1, 1), ("a",)) is None, c.misses
+    (True, 1)
+    >>> c.put((15, 1, 1), ("a",), [(7, 2, 0, 0)])
+    >>> c.get((15, 1, 1), ("a",)), c.hits
+    ([(7, 2, 0, 0)], 1)
+    >>> c.get((15, 1, 1), ("b",)) is None   # the mosaics there changed: stale, recomputed
+    True
+    """
+
+    def __init__(self, grid: MapGrid, capacity: int = 200_000) -> None:
+        self.grid = grid
+        self.capacity = capacity
+        self._entries: OrderedDict[TileKey, tuple[Hashable, Any]] = OrderedDict()
+        self._by_z: dict[int, set[TileKey]] = {}
+        self.hits = 0
+        self.misses = 0
+        self.stale = 0
+        self.invalidated = 0
+
+    def __len__(self) -> int:
+        return len(self._entries)
+
+    def __contains__(self, key: object) -> bool:
+        return key in self._entries
+
+    @property
+    def hit_rate(self) -> float:
+        n = self.hits + self.misses
+        return self.hits / n if n else 0.0
+
+    def get(self, key: TileKey, signature: Hashable) -> Any | None:
+        e = self._entries.get(key)
+        if e is not None and e[0] == signature:
+            self._entries.move_to_end(key)
+            self.hits += 1
+            return e[1]
+        if e is not None:
+            self.stale += 1
+            self._drop(key)
+        self.misses += 1
+        return None
+
+    def put(self, key: TileKey, signature: Hashable, plan: Any) -> None:
+        self._entries[key] = (signature, plan)
+        self._entries.move_to_end(key)
+        self._by_z.setdefault(key[0], set()).add(key)
+        while len(self._entries) > self.capacity:
+            old, _ = self._entries.popitem(last=False)
+            self._by_z[old[0]].discard(old)
+
+    def _drop(self, key: TileKey) -> None:
+        if self._entries.pop(key, None) is not None:
+            self._by_z[key[0]].discard(key)
+
+    def keys_meeting(self, b: Bounds) -> list[TileKey]:
+        """The cached map tiles whose area meets box ``b``."""
+        out: list[TileKey] = []
+        for z, keys in self._by_z.items():
+            x0, x1, y0, y1 = self.grid.tile_range(z, b)
+            n = (x1 - x0 + 1) * (y1 - y0 + 1)
+            if n <= 0:
+                continue
+            if n < len(keys):
+                out.extend(k for k in ((z, x, y) for y in range(y0, y1 + 1)
+                                       for x in range(x0, x1 + 1)) if k in keys)
+            else:
+                out.extend(k for k in keys
+                           if intersects(self.grid.tile_bounds(*k), b))
+        return out
+
+    def invalidate_mosaic(self, point: int, old_bounds: Bounds | None,
+                          new_bounds: Bounds | None) -> int:
+        """Drop the plans of map tiles meeting mosaic ``point``'s old or new footprint (either
+        may be None: a new or a removed mosaic); return how many were dropped."""
+        keys: set[TileKey] = set()
+        for b in (old_bounds, new_bounds):
+            if b is not None:
+                keys.update(self.keys_meeting(b))
+        for k in keys:
+            self._drop(k)
+        self.invalidated += len(keys)
+        return len(keys)
+
+    def clear(self) -> None:
+        self._entries.clear()
+        self._by_z.clear()
