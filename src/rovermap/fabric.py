@@ -43,10 +43,14 @@ point ``i`` by the anchors' corrections interpolated along the driven path::
 and ``w = 0`` whenever ``|d| < 1e-6 m`` (then ``u`` and ``R`` do not exist).  Both ``S`` and ``Q``
 take ``Oa -> Ca`` and ``Ob -> Cb``, so anchors land exactly for every ``w``; ``w`` depends only on
 the reported path, so path independence still holds; no step divides by a length that can be
-zero, so finite input never gives NaN.  The thresholds ``(rho_lo, rho_hi) = (0.3, 0.7)``
-(:data:`CHORD_RATIO`) were chosen on Spirit's traverse (``benchmarks/fabric_accuracy.py``, which
-prints the sweep): below a chord ratio of about 0.3 the literal formula is worse than the
-translation on Spirit's out-and-back and turn-in-place sites, above about 0.7 it is better.
+zero, so finite input never gives NaN.
+
+The thresholds ``(rho_lo, rho_hi) = (0.5, 0.9)`` (:data:`CHORD_RATIO`) were chosen on Spirit's
+traverse (``benchmarks/fabric_accuracy.py --sweep``): with anchors every 2nd or 3rd drive (many
+turns in place and out-and-back moves) the literal formula's worst error is 10-12 m against
+2-3 m with the blend, and with anchors every 5th/10th drive the window (0.5, 0.9) cuts the worst
+error from 6.6/6.3 m (literal) to 3.8/4.0 m, where (0.3, 0.7) gives 5.4/5.6 m; with anchors at
+site starts the thresholds change the 95th percentile by under 1 m.
 """
 
 from __future__ import annotations
@@ -59,7 +63,7 @@ import numpy as np
 from .errors import InputError
 from .types import FloatArray
 
-CHORD_RATIO: tuple[float, float] = (0.3, 0.7)
+CHORD_RATIO: tuple[float, float] = (0.5, 0.9)
 """``(rho_lo, rho_hi)``: chord/path-length ratios between which the stretch blends in."""
 
 MIN_CHORD_M = 1e-6
@@ -287,11 +291,11 @@ def restretch_around(
     *,
     chord_ratio: tuple[float, float] = CHORD_RATIO,
 ) -> tuple[int, int]:
-    """Recompute, in place in ``corrected``, the two segments touching anchor number ``moved``.
+    """Recompute, in place in ``corrected``, the two segments touching the anchor at ``moved``.
 
     ``anchor_idx`` (sorted, starting at 0) and ``anchor_xy`` are the full anchor arrays as
     returned by :func:`anchor_arrays`, already holding the anchor's new position; ``moved`` is
-    a position in them.  Only the points between the previous and the next anchor change (all
+    the point index of the moved anchor (it must be in ``anchor_idx``).  Only the points between the previous and the next anchor change (all
     points after ``moved`` when it is the last anchor).  Returns the changed index range
     ``[lo, hi)``.  Same result as :func:`stretch` on the whole path, at the cost of two segments.
 
@@ -301,15 +305,17 @@ def restretch_around(
     >>> idx, xy = np.array([0, 2, 4]), np.array([[0.0, 0], [10, 0], [20, 0]])
     >>> out = p.copy()
     >>> xy[1] = (10, 2)
-    >>> restretch_around(p, out, idx, xy, 1)
+    >>> restretch_around(p, out, idx, xy, 2)
     (0, 4)
     >>> out[:, 1].round(6).tolist()
     [0.0, 1.0, 2.0, 1.0, 0.0]
     """
     n = reported.shape[0]
     m = anchor_idx.size
-    if not 0 <= moved < m:
-        raise InputError(f"anchor number {moved} out of range for {m} anchors")
+    k = int(np.searchsorted(anchor_idx, moved))
+    if k >= m or int(anchor_idx[k]) != moved:
+        raise InputError(f"point {moved} is not an anchor")
+    moved = k
     for j in (moved - 1, moved):
         if j < 0:
             continue

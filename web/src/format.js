@@ -15,14 +15,24 @@ export function formatSite(x, y) {
 }
 
 /**
- * Planetocentric lon/lat in degrees with 7 decimals (about 6 mm on Mars):
- * "lat -1.9462000°, lon 354.4734000° E".
+ * Planetocentric lon/lat in degrees with 7 decimals (about 6 mm on Mars), longitude east in
+ * [0, 360): "lat -1.9462000°, lon 354.4734000° E".
  * @param {number} lon
  * @param {number} lat
  * @returns {string}
  */
 export function formatLonLat(lon, lat) {
-  return `lat ${lat.toFixed(7)}°, lon ${lon.toFixed(7)}° E`;
+  return `lat ${lat.toFixed(7)}°, lon ${normLon(lon).toFixed(7)}° E`;
+}
+
+/**
+ * Longitude east in [0, 360).
+ * @param {number} lon
+ * @returns {number}
+ */
+export function normLon(lon) {
+  const l = ((lon % 360) + 360) % 360;
+  return l >= 360 ? 0 : l;
 }
 
 /**

@@ -44,6 +44,8 @@ True
 from __future__ import annotations
 
 import math
+import os
+from concurrent.futures import ThreadPoolExecutor
 from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any
@@ -65,7 +67,9 @@ LATTICE_M = 0.25
 FINE_M = 0.02
 """Spacing of the fine roughness lattice (Navcam's 2 cm height-map pixel)."""
 
-CHUNK = 1 << 20
+CHUNK = 1 << 18
+
+_WORKERS = min(8, os.cpu_count() or 1)
 """Points evaluated at once (memory stays ~ a few hundred MB whatever the input size)."""
 
 
@@ -356,6 +360,7 @@ class Terrain:
             fractal_band(rng, pf, FINE_M, 0.06, 0.5, 1.0, hurst=0.2),
         ])
         self._ch = _Channels(coarse, -period / 2, dx, medium, fine)
+        self._fine_flat = np.ascontiguousarray(fine.reshape(2, -1).T)
         self._fine_rot = 0.37 + 0.2 * rng.random()
         self._ripple_lambda = 3.2 + 0.8 * rng.random()
         self._ripple_dir = math.radians(80.0 + 20.0 * rng.random())  # wave vector azimuth
@@ -419,16 +424,21 @@ class Terrain:
         dia = 2 * rad
         depth = dia * (0.05 + 0.15 * f)
         rim = dia * (0.01 + 0.035 * f)
-        inside = rho < 1.0
-        pw = 2.0 + 2.0 * (1.0 - f)
-        rr = np.maximum(rho, 1e-9)
-        z = np.where(inside, -depth + (depth + rim) * rr**pw,
-                     rim * rr**-3.0 * _smoothstep(3.0 - rho))
-        big = dia > 6.0
-        floor = np.where(big, _smoothstep((0.8 - rho) / 0.3), 0.0)
-        outcrop = np.where(dia > 10.0, f * np.exp(-(((rho - 1.0) / 0.12) ** 2)), 0.0)
-        return (np.bincount(p, z, n), np.minimum(np.bincount(p, floor, n), 1.0),
-                np.minimum(np.bincount(p, outcrop, n), 1.0))
+        z = np.empty(rho.size)
+        ins = rho < 1.0
+        ri = np.maximum(rho[ins], 1e-9)
+        z[ins] = -depth[ins] + (depth[ins] + rim[ins]) * np.exp(
+            (2.0 + 2.0 * (1.0 - f[ins])) * np.log(ri))
+        out = ~ins
+        ro = rho[out]
+        z[out] = rim[out] / (ro * ro * ro) * _smoothstep(3.0 - ro)
+        zsum = np.bincount(p, z, n)
+        fl = (dia > 6.0) & (rho < 0.8)
+        floor = np.minimum(np.bincount(p[fl], _smoothstep((0.8 - rho[fl]) / 0.3), n), 1.0)
+        oc = (dia > 10.0) & (np.abs(rho - 1.0) < 0.4)
+        outcrop = np.minimum(np.bincount(
+            p[oc], f[oc] * np.exp(-(((rho[oc] - 1.0) / 0.12) ** 2)), n), 1.0)
+        return zsum, floor, outcrop
 
     def _rock_density(self, x: FloatArray, y: FloatArray) -> FloatArray:
         """Rock density multiplier: 1 on the plains, up to ~7 on fresh crater rims."""
@@ -563,14 +573,14 @@ class Terrain:
         nbox = (i1 - i0 + 1) * (j1 - j0 + 1)
         out = np.empty((4, x.size))
         if nbox <= max(2 * x.size, 4096):
-            lat = self._ch.lattice(i0, i1, j0, j1).reshape(4, -1)
+            lat = np.ascontiguousarray(self._ch.lattice(i0, i1, j0, j1).reshape(4, -1).T)
             w = i1 - i0 + 1
             base = (iv - j0) * w + (iu - i0)
-            for c in range(4):
-                g = lat[c]
-                a00, a10 = g[base], g[base + 1]
-                a01, a11 = g[base + w], g[base + w + 1]
-                out[c] = (a00 + (a10 - a00) * fu) * (1 - fv) + (a01 + (a11 - a01) * fu) * fv
+            a00, a10 = lat[base], lat[base + 1]
+            a01, a11 = lat[base + w], lat[base + w + 1]
+            fu2, fv2 = fu[:, None], fv[:, None]
+            out[:] = ((a00 + (a10 - a00) * fu2) * (1 - fv2)
+                      + (a01 + (a11 - a01) * fu2) * fv2).T
         else:
             n00 = self._ch.nodes(iu, iv)
             n10 = self._ch.nodes(iu + 1, iv)
@@ -588,15 +598,14 @@ class Terrain:
         iv = np.floor(v).astype(np.int64)
         fu = u - iu
         fv = v - iv
-        pf = self._ch.fine.shape[1]
-        i0, i1 = iu % pf, (iu + 1) % pf
-        j0, j1 = iv % pf, (iv + 1) % pf
-        out = np.empty((2, x.size))
-        for k in range(2):
-            g = self._ch.fine[k]
-            a00, a10, a01, a11 = g[j0, i0], g[j0, i1], g[j1, i0], g[j1, i1]
-            out[k] = (a00 + (a10 - a00) * fu) * (1 - fv) + (a01 + (a11 - a01) * fu) * fv
-        return out
+        pf = self._ch.fine.shape[1]  # a power of two
+        m = pf - 1
+        i0, i1 = iu & m, (iu + 1) & m
+        j0, j1 = (iv & m) * pf, ((iv + 1) & m) * pf
+        g = self._fine_flat
+        a00, a10, a01, a11 = g[j0 + i0], g[j0 + i1], g[j1 + i0], g[j1 + i1]
+        fu2, fv2 = fu[:, None], fv[:, None]
+        return ((a00 + (a10 - a00) * fu2) * (1 - fv2) + (a01 + (a11 - a01) * fu2) * fv2).T
 
     def _sample_flat(self, x: FloatArray, y: FloatArray, rocks: bool, ripples: bool,
                      want_albedo: bool) -> tuple[FloatArray, FloatArray | None]:
@@ -633,27 +642,35 @@ class Terrain:
     def sample(self, x: Any, y: Any, *, rocks: bool = True, ripples: bool = True
                ) -> tuple[FloatArray, FloatArray]:
         """Height (m) and albedo in [0, 1] at site points (any shape), in blocks of CHUNK."""
+        return self._evaluate(x, y, rocks, ripples, True)  # type: ignore[return-value]
+
+    def height(self, x: Any, y: Any, *, rocks: bool = True, ripples: bool = True) -> FloatArray:
+        """Height (m, z up) at site points (any shape); rocks/ripples can be left out."""
+        return self._evaluate(x, y, rocks, ripples, False)[0]
+
+    def _evaluate(self, x: Any, y: Any, rocks: bool, ripples: bool, want_albedo: bool
+                  ) -> tuple[FloatArray, FloatArray | None]:
         xa, ya = np.broadcast_arrays(np.asarray(x, dtype=np.float64),
                                      np.asarray(y, dtype=np.float64))
         shape = xa.shape
         xf, yf = xa.ravel(), ya.ravel()
         z = np.empty(xf.size)
-        a = np.empty(xf.size)
-        for s in _blocks(xf.size):
-            zz, aa = self._sample_flat(xf[s], yf[s], rocks, ripples, True)
-            z[s] = zz
-            a[s] = aa
-        return z.reshape(shape), a.reshape(shape)
+        a = np.empty(xf.size) if want_albedo else None
 
-    def height(self, x: Any, y: Any, *, rocks: bool = True, ripples: bool = True) -> FloatArray:
-        """Height (m, z up) at site points (any shape); rocks/ripples can be left out."""
-        xa, ya = np.broadcast_arrays(np.asarray(x, dtype=np.float64),
-                                     np.asarray(y, dtype=np.float64))
-        xf, yf = xa.ravel(), ya.ravel()
-        z = np.empty(xf.size)
-        for s in _blocks(xf.size):
-            z[s] = self._sample_flat(xf[s], yf[s], rocks, ripples, False)[0]
-        return z.reshape(xa.shape)
+        def run(s: slice) -> None:
+            zz, aa = self._sample_flat(xf[s], yf[s], rocks, ripples, want_albedo)
+            z[s] = zz
+            if a is not None:
+                a[s] = aa
+
+        blocks = list(_blocks(xf.size))
+        if len(blocks) > 1 and _WORKERS > 1:
+            with ThreadPoolExecutor(_WORKERS) as ex:
+                list(ex.map(run, blocks))
+        else:
+            for s in blocks:
+                run(s)
+        return z.reshape(shape), None if a is None else a.reshape(shape)
 
     def albedo(self, x: Any, y: Any) -> FloatArray:
         """Albedo in [0, 1] at site points (any shape)."""

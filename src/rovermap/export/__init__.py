@@ -162,9 +162,10 @@ def collect(
 ) -> ExportData:
     """Gather the traverse, the path to write and its lon/lat from ``project``.
 
-    ``positions`` (n, 2) site metres overrides the corrected path (its ``anchors`` default to
-    none); without it the corrected path comes from :func:`_corrected`.  With ``original`` the
-    reported path is written; the ``corrected`` flags still say which locations are anchored.
+    ``positions`` (n, 2) site metres overrides the corrected path; without it the corrected
+    path comes from :func:`_corrected`.  ``anchors`` (default: the project's, from
+    :func:`_corrected`) set the ``corrected`` flags.  With ``original`` the reported path is
+    written; the flags still say which locations are anchored.
     """
     frame = project.require_site()
     trav = project.traverse()
@@ -178,8 +179,8 @@ def collect(
             anchors = anc
     else:
         pos = np.asarray(positions, dtype=np.float64)
-    if anchors is None:
-        anchors = {}
+        if anchors is None:
+            anchors = _corrected(project)[1]
     if pos.shape != (n, 2):
         raise InputError(f"positions must have shape ({n}, 2) like the traverse, got {pos.shape}")
     if original:
@@ -275,8 +276,9 @@ def export_traverse(
     """Write the corrected (or, with ``original``, the reported) traverse to ``path``.
 
     ``fmt`` is ``kml``, ``geojson``, ``gpkg`` or ``csv``.  ``positions`` is the corrected path
-    in site metres, shape (n, 2) (default: the project's current corrections, with their
-    anchors); ``anchors`` marks which locations are corrected.  ``locations_only`` leaves out
+    in site metres, shape (n, 2) (default: the project's current corrections);
+    ``anchors`` marks which locations are corrected (default: the project's current anchors;
+    pass them with ``positions`` to skip recomputing).  ``locations_only`` leaves out
     the line (and, in CSV, the non-location rows).  Returns ``path``.
     """
     f = check_format(fmt)

@@ -67,7 +67,7 @@ def build_geojson(data: ExportData) -> dict[str, Any]:
         props = {"kind": "location", "name": data.location_name(int(i))}
         props.update({k: row[k] for k in LOCATION_FIELDS if k != "name"})
         features.append({
-            "type": "Feature", "id": int(i), "properties": props,
+            "type": "Feature", "properties": props,
             "geometry": {"type": "Point", "coordinates": [row["lon"], row["lat"]]},
         })
     return {

@@ -26,7 +26,9 @@ are ``x east, y north, z up`` relative to the rover origin, which is on the grou
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import numpy as np
@@ -66,13 +68,16 @@ def synthesize_cloud(
     azimuth_range: tuple[float, float] | None = None,
     tilt_deg: float = -27.5,
     disparity_sigma: float = 0.3,
+    workers: int = 1,
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float32]]:
     """A Navcam-like stereo point cloud around a rover at ``position`` (site metres).
 
     ``heading_deg`` is clockwise from north.  ``azimuth_range`` ``(a0, a1)`` (degrees from the
     heading, clockwise; default the full circle) limits the panorama.  Returns ``(points,
     intensity)``: ``(n, 3)`` rover-relative ENU metres and ``(n,)`` float32 albedo in [0, 1]
-    (with 1 % noise).  Deterministic for a given ``seed``.
+    (with 1 % noise).  Deterministic for a given ``seed`` (whatever ``workers``, the number
+    of threads the pointings are spread over; the default 1 suits a batch that already runs
+    one process per core).
 
     Examples
     --------
@@ -106,75 +111,102 @@ def synthesize_cloud(
     # Rows (elevations) ascending, so queries are sorted within each column.
     el = np.radians(tilt_deg) + (np.arange(size_px) + 0.5 - size_px / 2) / size_px * 2 * half
     tan_el = np.tan(el)
-    out_pts, out_int = [], []
-    for c in centres:
+    down_deck = _deck_tangent(camera_height)
+    seeds = np.random.SeedSequence(seed).spawn(len(centres) + 1)
+
+    def pointing(c: float, ss: np.random.SeedSequence) -> tuple[Any, Any] | None:
+        rng = np.random.default_rng(ss)
         rel = c + (np.arange(size_px) + 0.5 - size_px / 2) / size_px * FOV_DEG  # from heading
-        keep_col = (rel >= a0) & (rel <= a0 + span)
-        if not keep_col.any():
-            continue
-        rel = rel[keep_col]
+        rel = rel[(rel >= a0) & (rel <= a0 + span)]
+        if rel.size == 0:
+            return None
         az = np.radians(heading_deg + rel)
         sa, ca = np.sin(az), np.cos(az)
         xs = px + s[None, :] * sa[:, None]
         ys = py + s[None, :] * ca[:, None]
-        hs = np.asarray(height(xs, ys), dtype=np.float64).reshape(xs.shape)
-        t = np.clip((hs - cz) / s[None, :], -1e3, 1e3)
+        hs = np.asarray(height(xs, ys), dtype=np.float64).reshape(xs.shape).ravel()
+        t = np.clip((hs.reshape(xs.shape) - cz) / s[None, :], -1e3, 1e3)
         cm = np.maximum.accumulate(t, axis=1)
         ncol, ns = cm.shape
-        off = np.arange(ncol, dtype=np.float64)[:, None] * 4e3
-        idx = np.searchsorted((cm + off).ravel(), (tan_el[None, :] + off).ravel())
-        k = idx.reshape(ncol, size_px) - np.arange(ncol)[:, None] * ns
+        # Rows each column can see: above the deck edge, and none in the mast's wedge.
+        first = np.searchsorted(tan_el, down_deck(np.radians(rel)), side="right")
+        behind = np.abs((rel + 180.0) % 360.0 - 180.0) > 180.0 - MAST_WEDGE_DEG / 2
+        first[behind] = np.searchsorted(tan_el, 0.0, side="left")
+        nrow = size_px - first
+        qcol = np.repeat(np.arange(ncol), nrow)
+        row = np.arange(qcol.size) - np.repeat(np.cumsum(nrow) - nrow, nrow) + first[qcol]
+        off = qcol * 4e3
+        idx = np.searchsorted((cm + np.arange(ncol)[:, None] * 4e3).ravel(), tan_el[row] + off)
+        k = idx - qcol * ns
         hit = k < ns
-        col, row = np.nonzero(hit)
-        k = k[col, row]
+        idx, k, row = idx[hit], k[hit], row[hit]
+        qcol = qcol[hit]
         te = tan_el[row]
         # Linear refinement between the last sample above the ray and the first below.
-        f1 = hs[col, k] - (cz + s[k] * te)  # >= 0 (terrain at or above the ray)
+        sk = s[k]
         km = np.maximum(k - 1, 0)
-        f0 = hs[col, km] - (cz + s[km] * te)  # < 0 when k > 0
+        skm = s[km]
+        f1 = hs[idx] - (cz + sk * te)  # >= 0 (terrain at or above the ray)
+        f0 = hs[idx - (k > 0)] - (cz + skm * te)  # < 0 when k > 0
         denom = f1 - f0
-        frac = np.where((k > 0) & (denom > 0), -f0 / np.where(denom > 0, denom, 1.0), 1.0)
-        sh = s[km] + frac * (s[k] - s[km])
-        cos_e = np.cos(el[row])
+        frac = np.where(denom > 0, -f0 / np.where(denom > 0, denom, 1.0), 1.0)
+        sh = skm + frac * (sk - skm)
+        cos_e = np.cos(el)[row]
         r = sh / cos_e
-        blocked = _blocked(sh, te, rel[col], camera_height)
-        sigma = r**2 * disparity_sigma / (f_px * baseline)
-        r = r + rng.standard_normal(r.size) * sigma
-        ok = ~blocked & (r > 0) & (r <= max_range)
-        col, row, r, te = col[ok], row[ok], r[ok], te[ok]
-        d = r * np.cos(el[row])  # horizontal distance
-        x = sa[col] * d
-        y = ca[col] * d
+        sigma = r * r * (disparity_sigma / (f_px * baseline))
+        r += rng.standard_normal(r.size, dtype=np.float32) * sigma
+        ok = (r > 0) & (r <= max_range)
+        qcol, r, te, cos_e = qcol[ok], r[ok], te[ok], cos_e[ok]
+        d = r * cos_e  # horizontal distance
+        x = sa[qcol] * d
+        y = ca[qcol] * d
         z = camera_height + d * te
-        out_pts.append(np.column_stack([x, y, z]))
-        a = np.asarray(albedo(x + px, y + py), dtype=np.float64).reshape(x.shape)
-        out_int.append(a)
+        pts = np.empty((x.size, 3))
+        pts[:, 0], pts[:, 1], pts[:, 2] = x, y, z
+        return pts, np.asarray(albedo(x + px, y + py), dtype=np.float64).reshape(x.shape)
+
+    nw = max(1, min(len(centres), os.cpu_count() or 1, workers))
+    if nw == 1:
+        results = [pointing(c, ss) for c, ss in zip(centres, seeds, strict=False)]
+    else:
+        with ThreadPoolExecutor(nw) as ex:
+            results = list(ex.map(pointing, centres, seeds[:-1]))
+    out_pts = [r[0] for r in results if r is not None]
+    out_int = [r[1] for r in results if r is not None]
+    rng = np.random.default_rng(seeds[-1])
+
     if not out_pts:
         return np.zeros((0, 3)), np.zeros(0, np.float32)
     pts = np.concatenate(out_pts)
     inten = np.concatenate(out_int)
-    inten = np.clip(inten + rng.standard_normal(inten.size) * 0.01, 0, 1).astype(np.float32)
+    noise = rng.standard_normal(inten.size, dtype=np.float32) * np.float32(0.01)
+    inten = np.clip(inten.astype(np.float32) + noise, 0, 1)
     if n_outliers and len(pts):
         pick = rng.choice(len(pts), size=min(n_outliers, len(pts)), replace=False)
         pts[pick, 2] += rng.uniform(0.3, 1.0, pick.size)
     return pts, inten
 
 
-def _blocked(
-    d_hit: npt.NDArray[np.float64], tan_el: npt.NDArray[np.float64],
-    rel_az_deg: npt.NDArray[np.float64], camera_height: float,
-) -> npt.NDArray[np.bool_]:
-    """Rays that pass through the rover deck or the mast before reaching the ground."""
+def _deck_tangent(camera_height: float) -> Callable[[npt.NDArray[np.float64]], Any]:
+    """``tan(elevation)`` below which a ray at a given azimuth (from the heading) hits the deck.
+
+    The deck is a rectangle around the camera (:data:`DECK`); along azimuth ``a`` its edge is
+    at horizontal distance ``d(a)``, and a ray of elevation ``e`` reaches the deck's plane at
+    ``drop / -tan(e)``, inside the deck when ``tan(e) <= -drop / d(a)``.
+    """
     back, front, left, right, deck_h = DECK
-    drop = camera_height - deck_h  # camera above the deck
-    down = tan_el < 0
-    d_deck = np.where(down, drop / np.where(down, -tan_el, 1.0), np.inf)
-    rel = np.radians(rel_az_deg)
-    along, across = d_deck * np.cos(rel), d_deck * np.sin(rel)
-    deck = down & (d_deck < d_hit) & (along >= back) & (along <= front) & \
-        (across >= left) & (across <= right)
-    behind = np.abs(((rel_az_deg - 180.0) + 180.0) % 360.0 - 180.0) < MAST_WEDGE_DEG / 2
-    return deck | (behind & down)
+    drop = camera_height - deck_h
+
+    def tangent(rel: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+        c, sn = np.cos(rel), np.sin(rel)
+        with np.errstate(divide="ignore"):
+            da = np.where(c > 0, front / np.where(c > 0, c, 1), back / np.where(c < 0, c, -1))
+            dc = np.where(sn > 0, right / np.where(sn > 0, sn, 1),
+                          left / np.where(sn < 0, sn, -1))
+        d = np.minimum(np.where(c == 0, np.inf, np.abs(da)), np.where(sn == 0, np.inf, np.abs(dc)))
+        return -drop / d if drop > 0 else np.full(rel.shape, -np.inf)
+
+    return tangent
 
 
 def hemisphere_rocks(

@@ -260,7 +260,7 @@ def composite(view: np.ndarray, tile: np.ndarray, placement: Placement) -> None:
         return
     src = w.sample(tile)
     if src.shape[2] == 3:
-        src = np.concatenate([src, np.full(src.shape[:2] + (1,), 255, np.uint8)], axis=2)
+        src = np.concatenate([src, np.full((*src.shape[:2], 1), 255, np.uint8)], axis=2)
     dst = view[w.slices]
     a_s = src[..., 3:4].astype(np.float32) / 255.0
     if np.all((a_s == 0) | (a_s == 1)):  # binary alpha (the usual mosaic tile): a plain copy

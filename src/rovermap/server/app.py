@@ -355,11 +355,11 @@ def export(request: Request) -> Response:
         raise InputError(f"unknown export format {fmt!r} (kml, geojson, gpkg or csv)")
     original = request.query_params.get("original", "0") in ("1", "true", "yes")
     st = _state(request)
-    pos, _, _, _ = st.path()
+    pos, anchors, _, _ = st.path()
     from ..export import export_bytes
 
     data, media, filename = export_bytes(st.project, fmt, positions=None if original else pos,
-                                         original=original)
+                                         original=original, anchors=anchors)
     return Response(data, media_type=media,
                     headers={"Content-Disposition": f'attachment; filename="{filename}"'})
 

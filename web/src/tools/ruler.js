@@ -23,7 +23,7 @@ export class RulerTool {
   constructor(map, frame, panel) {
     this.id = 'ruler';
     this.title = 'Measure distance and bearing between two points';
-    this.icon = '📏';
+    this.icon = '↔';
     this.frame = frame;
     this.panel = panel;
     this.layer = marksLayer('#ff9800');

@@ -1,0 +1,480 @@
+"""Dynamic overlay benchmark: coverage culling on vs off over a dense Navcam area (paper III.C).
+
+Generates (or, with ``--project DIR``, reuses the demo's) 300+ Navcam mosaics within a
+200 x 200 m area: each a 30 m disc of valid data with a 1 m hole under the rover, shadow
+wedges, rock shadows and sparse returns near the rim, many of them partial sectors, written as
+real RGBA WebP pyramids (docs/api.md) into a real project folder.  It then replays a fixed
+sequence of 1024 x 1024 px views (zooms and pans over the area, a revisit, one bring-to-front,
+one drag) twice in the same run -- with culling (``overlay_plan``, the server's entry point) and
+without (every mosaic tile meeting the view) -- and prints tiles and bytes fetched, time to a
+complete view (planning + reading/decoding + compositing with numpy "over"), the plan cache's
+hit rate, cached vs uncached planning, and the share of pixels that differ between the culled
+and the full rendering, each beside its target.
+
+The client is modelled as a browser: a tile is fetched once per session (HTTP cache, decoded
+images kept), every map tile is drawn from scratch per view.  Pyramids are 4 cm/pixel at full
+resolution by default (``--resolution``; the real ones are 1-2 cm) to keep generation fast;
+map levels are chosen to match (``z = 13`` of the default grid is 4 cm/pixel).
+
+    .venv/bin/python benchmarks/overlay.py            # full sequence
+    .venv/bin/python benchmarks/overlay.py --quick    # shorter, under a minute
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import shutil
+import statistics
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from io import BytesIO
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from PIL import Image
+from tqdm import tqdm
+
+from rovermap.models import Traverse
+from rovermap.overlay import (
+    DEFAULT_GRID,
+    PlanStats,
+    build_masks,
+    composite,
+    overlay_plan,
+    overlay_service,
+    placement_for,
+    plan_tile,
+)
+from rovermap.project import Project
+
+AREA = 200.0
+TILE = 256
+
+
+# -- synthetic dense area ----------------------------------------------------------------------
+def traverse_xy(n: int, rng: np.random.Generator) -> np.ndarray:
+    """A meandering random walk of ``n`` stops (steps of 2-12 m) kept inside the area."""
+    xy = np.empty((n, 2))
+    p = np.array([AREA / 2, AREA / 2])
+    heading = rng.uniform(0, 2 * np.pi)
+    for i in range(n):
+        xy[i] = p
+        heading += rng.normal(0, 0.6)
+        step = rng.uniform(2, 12)
+        q = p + step * np.array([np.cos(heading), np.sin(heading)])
+        if not (5 <= q[0] <= AREA - 5 and 5 <= q[1] <= AREA - 5):
+            heading += np.pi
+            q = np.clip(p + step * np.array([np.cos(heading), np.sin(heading)]), 5, AREA - 5)
+        p = q
+    return xy
+
+
+def mosaic_rgba(seed: int, res: float) -> np.ndarray:
+    """One synthetic Navcam mosaic: a 30 m disc at ``res`` m/pixel, RGBA uint8."""
+    rng = np.random.default_rng(seed)
+    n = math.ceil(30.0 / res)
+    c = (np.arange(n) + 0.5) * res - n * res / 2
+    x, y = np.meshgrid(c, -c)
+    r = np.hypot(x, y)
+    th = np.degrees(np.arctan2(y, x)) % 360
+    valid = (r <= 15.0) & (r >= 0.5)                                # 1 m hole under the rover
+    if rng.random() < 0.6:                                          # partial: a sector
+        a0, span = rng.uniform(0, 360), rng.uniform(90, 300)
+        valid &= ((th - a0) % 360) <= span
+    for _ in range(rng.integers(2, 4)):                             # mast / panel shadow wedges
+        a0, w = rng.uniform(0, 360), rng.uniform(3, 9)
+        valid &= ~(((th - a0) % 360) <= w)
+    for _ in range(rng.integers(10, 30)):                           # rock shadows, radial
+        rr, aa = rng.uniform(2, 13), rng.uniform(0, 2 * np.pi)
+        px, py = rr * np.cos(aa), rr * np.sin(aa)
+        ln, wd = rng.uniform(0.3, 2.0), rng.uniform(0.15, 0.6)
+        dx, dy = x - px, y - py
+        along = dx * np.cos(aa) + dy * np.sin(aa)
+        across = -dx * np.sin(aa) + dy * np.cos(aa)
+        valid &= ~((along >= 0) & (along <= ln) & (np.abs(across) <= wd))
+    sparse = np.clip((r - 11.0) / 4.0, 0, 1) * 0.25                 # few returns near the rim
+    valid &= rng.random(r.shape) >= sparse
+    base = rng.uniform(60, 220, 3)
+    shade = 0.75 + 0.25 * np.sin(x * rng.uniform(0.5, 3)) * np.cos(y * rng.uniform(0.5, 3))
+    rgb = np.clip(base[None, None, :] * shade[..., None] + rng.normal(0, 8, (n, n, 1)), 0, 255)
+    out = np.zeros((n, n, 4), np.uint8)
+    out[..., :3] = rgb.astype(np.uint8)
+    out[..., 3] = np.where(valid, 255, 0)
+    out[~valid, :3] = 0
+    return out
+
+
+def write_pyramid(rgba: np.ndarray, out: Path, res: float, fmt: str) -> dict[str, Any]:
+    """A docs/api.md pyramid of ``rgba`` (nearest-neighbour decimation between levels, only
+    tiles with data written), built in a temporary sibling and renamed into place."""
+    h, w = rgba.shape[:2]
+    zmax = max(0, math.ceil(math.log2(max(w, h) / TILE)))
+    tmp = out.with_name(out.name + ".tmp")
+    shutil.rmtree(tmp, ignore_errors=True)
+    level = rgba
+    for z in range(zmax, -1, -1):
+        lh, lw = level.shape[:2]
+        for ty in range(math.ceil(lh / TILE)):
+            for tx in range(math.ceil(lw / TILE)):
+                t = np.zeros((TILE, TILE, 4), np.uint8)
+                part = level[ty * TILE:(ty + 1) * TILE, tx * TILE:(tx + 1) * TILE]
+                t[:part.shape[0], :part.shape[1]] = part
+                if not t[..., 3].any():
+                    continue
+                p = tmp / str(z) / str(tx) / f"{ty}.{fmt}"
+                p.parent.mkdir(parents=True, exist_ok=True)
+                im = Image.fromarray(t, "RGBA")
+                if fmt == "webp":
+                    im.save(p, "WEBP", quality=75, method=0)
+                else:
+                    im.save(p, "PNG", compress_level=1)
+        level = level[::2, ::2]
+    info = {"kind": "mosaic", "format": fmt, "ext": fmt, "tile_size": TILE, "width": w,
+            "height": h, "max_zoom": zmax, "resolution": res,
+            "extent": [-w * res / 2, -h * res / 2, w * res / 2, h * res / 2],
+            "path": "{z}/{x}/{y}." + fmt, "bands": 4, "dtype": "uint8",
+            "source": f"synthetic-{out.name}"}
+    (tmp / "pyramid.json").write_text(json.dumps(info))
+    shutil.rmtree(out, ignore_errors=True)
+    os.replace(tmp, out)
+    return info
+
+
+def _make_one(job: tuple[int, int, float, str, str]) -> tuple[int, dict[str, Any]]:
+    point, seed, res, fmt, tiles_dir = job
+    info = write_pyramid(mosaic_rgba(seed, res), Path(tiles_dir) / f"mosaic-{point}", res, fmt)
+    build_masks(Path(tiles_dir) / f"mosaic-{point}")
+    return point, info
+
+
+def generate(root: Path, n: int, res: float, fmt: str, seed: int, workers: int) -> Project:
+    params = {"n": n, "res": res, "fmt": fmt, "seed": seed, "v": 2}
+    manifest = root / "bench.json"
+    if manifest.exists() and json.loads(manifest.read_text()) == params:
+        return Project(root, create=False)
+    shutil.rmtree(root, ignore_errors=True)
+    proj = Project(root)
+    rng = np.random.default_rng(seed)
+    xy = traverse_xy(n, rng)
+    proj.set_traverse(Traverse.from_xy(xy))
+    jobs = [(p, seed * 100_003 + p, res, fmt, str(proj.tiles_dir)) for p in range(n)]
+    infos: dict[int, dict[str, Any]] = {}
+    with ProcessPoolExecutor(workers) as ex:
+        for point, info in tqdm(ex.map(_make_one, jobs, chunksize=4), total=n,
+                                desc="synthetic mosaics", file=sys.stderr):
+            infos[point] = info
+    for p in range(n):
+        proj.add_mosaic(p, f"mosaic-{p}", "", infos[p])
+    manifest.write_text(json.dumps(params))
+    return proj
+
+
+# -- the client model --------------------------------------------------------------------------
+@dataclass
+class Client:
+    """A browser session: fetches each tile once (keeps the decoded image), draws map tiles."""
+
+    tiles_dir: Path
+    cache: dict[tuple[int, int, int, int], np.ndarray] = field(default_factory=dict)
+    fetched: int = 0
+    bytes: int = 0
+    drawn: int = 0
+
+    def tile(self, layer: str, info: dict[str, Any], key: tuple[int, int, int, int]
+             ) -> np.ndarray:
+        t = self.cache.get(key)
+        if t is None:
+            p = self.tiles_dir / layer / str(info["path"]).format(z=key[1], x=key[2], y=key[3])
+            data = p.read_bytes()
+            self.fetched += 1
+            self.bytes += len(data)
+            with Image.open(BytesIO(data)) as im:
+                t = np.asarray(im.convert("RGBA"))
+            self.cache[key] = t
+        return t
+
+
+@dataclass
+class View:
+    name: str
+    z: int
+    x0: int
+    y0: int
+    n: int = 4
+
+
+@dataclass
+class ViewResult:
+    plan_s: float = 0.0
+    read_s: float = 0.0
+    comp_s: float = 0.0
+    fetched: int = 0
+    drawn: int = 0
+    cached_tiles: int = 0
+    image: np.ndarray | None = None
+
+    @property
+    def total_s(self) -> float:
+        return self.plan_s + self.read_s + self.comp_s
+
+
+def render(proj: Project, view: View, positions: dict[int, tuple[float, float]],
+           client: Client, culled: bool, settings: dict[str, Any]) -> ViewResult:
+    ov = overlay_service(proj, **settings)
+    grid = ov.grid
+    res = ViewResult()
+    img = np.zeros((view.n * TILE, view.n * TILE, 4), np.float32)
+    f0 = client.fetched
+    for j in range(view.n):
+        for i in range(view.n):
+            x, y = view.x0 + i, view.y0 + j
+            t0 = time.perf_counter()
+            if culled:
+                d = overlay_plan(proj, view.z, x, y, positions, **settings)
+                plan = [(t["point"], t["z"], t["x"], t["y"]) for t in d["tiles"]]
+                res.cached_tiles += int(d["cached"])
+            else:
+                ov.sync(proj, positions)
+                plan = plan_tile(ov.index, ov.masks, grid.tile_bounds(view.z, x, y),
+                                 grid.resolution(view.z), cull=False)
+            t1 = time.perf_counter()
+            tiles = []
+            for key in plan:
+                m = ov.index.by_point[key[0]]
+                tiles.append((m, key, client.tile(m.layer_id, dict(m.info), key)))
+            t2 = time.perf_counter()
+            b = grid.tile_bounds(view.z, x, y)
+            sub = img[j * TILE:(j + 1) * TILE, i * TILE:(i + 1) * TILE]
+            for m, key, t in tiles:
+                composite(sub, t, placement_for(m.tile_bounds(*key[1:]), b,
+                                                grid.resolution(view.z)))
+            t3 = time.perf_counter()
+            res.plan_s += t1 - t0
+            res.read_s += t2 - t1
+            res.comp_s += t3 - t2
+            res.drawn += len(plan)
+    res.fetched = client.fetched - f0
+    res.image = np.round(img * 255).astype(np.uint8)
+    return res
+
+
+def views_for(quick: bool) -> list[tuple[str, Any]]:
+    """The fixed sequence: ('view', View) steps and ('front'|'drag', point-chooser) actions."""
+    g = DEFAULT_GRID
+
+    def at(z: int, cx: float, cy: float, name: str) -> tuple[str, View]:
+        tx, ty = g.tile_at(z, cx, cy)
+        return ("view", View(name, z, tx - 2, ty - 2))
+
+    c = AREA / 2
+    s12, s13 = g.tile_span(12), g.tile_span(13)
+    seq: list[tuple[str, Any]] = [at(11, c, c, "z11 whole area"), at(12, c, c, "z12 centre"),
+                                  at(13, c, c, "z13 centre")]
+    if quick:
+        seq += [at(13, c + 2 * s13, c, "z13 pan E"), at(13, c, c, "z13 centre (revisit)"),
+                ("front", None), at(13, c, c, "z13 centre after front"),
+                ("drag", None), at(13, c, c, "z13 centre after drag"),
+                at(12, c, c, "z12 centre (revisit)")]
+        return seq
+    seq = [at(10, c, c, "z10 overview"), *seq]
+    pans = [(2, 0), (2, 0), (0, -2), (-2, 0), (-2, 0), (0, 2), (0, 2)]
+    cx, cy = c, c
+    for k, (dx, dy) in enumerate(pans):
+        cx, cy = cx + dx * s13, cy + dy * s13
+        seq.append(at(13, cx, cy, f"z13 pan {k + 1} ({dx:+d},{dy:+d} tiles)"))
+    for k, (cx, cy) in enumerate([(c - s12, c - s12), (c + s12, c - s12), (c + s12, c + s12)]):
+        seq.append(at(12, cx, cy, f"z12 pan {k + 1}"))
+    seq += [at(14, c, c, "z14 centre (2 cm, overzoom)"),
+            at(13, c, c, "z13 centre (revisit)"), at(12, c, c, "z12 centre (revisit)"),
+            ("front", None), at(13, c, c, "z13 centre after front"),
+            at(12, c, c, "z12 centre after front"),
+            ("drag", None), at(13, c, c, "z13 centre after drag"),
+            at(12, c, c, "z12 centre after drag"), at(11, c, c, "z11 whole area (revisit)")]
+    return seq
+
+
+def pick_mosaic(proj: Project, positions: dict[int, tuple[float, float]], near: tuple[float, float]
+                ) -> int:
+    """A mosaic near the view centre that is not already on top."""
+    rows = proj.mosaics()
+    top = max(r["draw_order"] for r in rows)
+    cands = [r["point"] for r in rows if r["draw_order"] < top]
+    return min(cands, key=lambda p: math.dist(positions[p], near))
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--project", type=Path, help="reuse a project (the demo's `--dense`)")
+    ap.add_argument("--out", type=Path, default=Path("/tmp/rovermap-overlay-bench"))
+    ap.add_argument("--n", type=int, default=320, help="synthetic mosaics (default 320)")
+    ap.add_argument("--resolution", type=float, default=0.04, help="m/pixel (default 0.04)")
+    ap.add_argument("--format", choices=["webp", "png"], default="webp")
+    ap.add_argument("--seed", type=int, default=7)
+    ap.add_argument("--erosion", type=int, default=3)
+    ap.add_argument("--mask-factor", type=int, default=1)
+    ap.add_argument("--workers", type=int, default=os.cpu_count() or 2)
+    ap.add_argument("--quick", action="store_true", help="shorter sequence (< 1 minute)")
+    a = ap.parse_args(argv)
+
+    t0 = time.perf_counter()
+    if a.project:
+        proj = Project(a.project, create=False)
+        src = f"project {a.project}"
+    else:
+        proj = generate(a.out, a.n, a.resolution, a.format, a.seed, a.workers)
+        src = f"synthetic: {a.n} mosaics, {a.resolution * 100:g} cm, {a.format}, in {a.out}"
+    t_gen = time.perf_counter() - t0
+    trav = proj.traverse()
+    rows = proj.mosaics()
+    if trav is None or not rows:
+        print(f"{src}: no traverse or no mosaics", file=sys.stderr)
+        return 1
+    positions = {int(r["point"]): (float(trav.xy[r["point"], 0]), float(trav.xy[r["point"], 1]))
+                 for r in rows}
+    print(f"{src}; {len(rows)} mosaics; ready in {t_gen:.1f} s")
+
+    # Mask files: build the missing ones now (timed), so that view times are steady state.
+    t0 = time.perf_counter()
+    ov_tmp = overlay_service(proj, erosion=a.erosion, mask_factor=a.mask_factor)
+    for r in tqdm(rows, desc="masks", file=sys.stderr):
+        ov_tmp.store.masks(proj.tiles_dir / r["layer_id"])
+    t_masks = time.perf_counter() - t0
+    mask_bytes = sum((proj.tiles_dir / r["layer_id"] / "masks.npz").stat().st_size for r in rows)
+    print(f"masks.npz: {mask_bytes / 1e6:.2f} MB for {len(rows)} mosaics "
+          f"(loaded/built in {t_masks:.2f} s)")
+
+    settings = {"erosion": a.erosion, "mask_factor": a.mask_factor}
+    seq = views_for(a.quick)
+    clients = {True: Client(proj.tiles_dir), False: Client(proj.tiles_dir)}
+    results: list[tuple[str, dict[bool, ViewResult], bool]] = []
+    seen: set[tuple[int, int, int]] = set()
+    diff_px = data_px = total_px = 0
+    events: list[str] = []
+    ov = overlay_service(proj, **settings)
+    for kind, arg in tqdm(seq, desc="views", file=sys.stderr):
+        if kind == "front":
+            p = pick_mosaic(proj, positions, (AREA / 2, AREA / 2))
+            proj.set_mosaic_order(p, "front")
+            events.append(f"bring-to-front of mosaic {p}")
+            continue
+        if kind == "drag":
+            p = pick_mosaic(proj, positions, (AREA / 2 + 3, AREA / 2))
+            x, y = positions[p]
+            positions = {**positions, p: (x + 3.0, y - 1.5)}
+            before = len(ov.cache)
+            ov.sync(proj, positions)
+            events.append(f"drag of mosaic {p} by (3, -1.5) m: dropped {before - len(ov.cache)} "
+                          f"of {before} cached plans")
+            continue
+        v: View = arg
+        key = (v.z, v.x0, v.y0)
+        revisit = key in seen
+        seen.add(key)
+        r: dict[bool, ViewResult] = {}
+        for culled in (True, False):
+            r[culled] = render(proj, v, positions, clients[culled], culled, settings)
+        a_img, b_img = r[True].image, r[False].image
+        assert a_img is not None and b_img is not None
+        d = np.any(a_img != b_img, axis=2)
+        diff_px += int(d.sum())
+        data_px += int((b_img[..., 3] > 0).sum())
+        total_px += d.size
+        results.append((v.name, r, revisit))
+
+    # -- report ----------------------------------------------------------------------------
+    w = 31
+    print(f"\n{'view':<{w}} {'culled: drawn fetched  plan  read  comp total':>46} | "
+          f"{'full: drawn fetched  read  comp total':>38} | diff")
+    for name, r, _ in results:
+        c, f = r[True], r[False]
+        assert c.image is not None and f.image is not None
+        dd = np.any(c.image != f.image, axis=2).mean() * 100
+        print(f"{name:<{w}} {c.drawn:>13} {c.fetched:>7} {c.plan_s * 1e3:>5.0f} "
+              f"{c.read_s * 1e3:>5.0f} {c.comp_s * 1e3:>5.0f} {c.total_s * 1e3:>5.0f} | "
+              f"{f.drawn:>11} {f.fetched:>7} {f.read_s * 1e3:>5.0f} {f.comp_s * 1e3:>5.0f} "
+              f"{f.total_s * 1e3:>5.0f} | {dd:.3f}%")
+    print("(times in ms per 1024 x 1024 px view = 16 map tiles; 'plan' of the full rendering "
+          "is the index query, counted in its total)")
+    for e in events:
+        print("event:", e)
+
+    cc, fc = clients[True], clients[False]
+    sum_c = sum(r[True].drawn for _, r, _ in results)
+    sum_f = sum(r[False].drawn for _, r, _ in results)
+    print("\n== totals over the sequence ==")
+    print(f"tiles fetched   culled {cc.fetched:6d}  full {fc.fetched:6d}  "
+          f"ratio {fc.fetched / max(cc.fetched, 1):5.1f}x  (target >= 5x)")
+    print(f"bytes fetched   culled {cc.bytes / 1e6:6.1f} MB  full {fc.bytes / 1e6:6.1f} MB  "
+          f"ratio {fc.bytes / max(cc.bytes, 1):5.1f}x")
+    print(f"tiles drawn     culled {sum_c:6d}  full {sum_f:6d}  "
+          f"ratio {sum_f / max(sum_c, 1):5.1f}x  (per map tile, summed over views)")
+    first = [r for _, r, rv in results if not rv]
+    again = [r for _, r, rv in results if rv]
+    tc = sum(r[True].total_s for _, r, _ in results)
+    tf = sum(r[False].total_s for _, r, _ in results)
+    print(f"time to view    culled {tc:6.2f} s  full {tf:6.2f} s  ratio {tf / tc:5.1f}x  "
+          f"(sum over {len(results)} views)")
+    print(f"diff pixels     {diff_px / total_px * 100:.3f} % of view pixels, "
+          f"{diff_px / max(data_px, 1) * 100:.3f} % of data pixels  (target <= 0.5 %)")
+    print(f"plan cache      hits {ov.cache.hits}, misses {ov.cache.misses} (stale {ov.cache.stale})"
+          f", hit rate {ov.cache.hit_rate * 100:.1f} %, invalidated {ov.cache.invalidated}")
+
+    # Cached vs uncached planning, same map tiles: re-plan the last views' tiles cold and warm.
+    tiles = sorted({(v.z, v.x0 + i, v.y0 + j) for k, v in seq if k == "view"
+                    for i in range(v.n) for j in range(v.n)})
+    ov.cache.clear()
+    t_cold = []
+    st = PlanStats()
+    for t in tiles:
+        t0 = time.perf_counter()
+        ov.plan(*t, stats=st)
+        t_cold.append(time.perf_counter() - t0)
+    t_warm = []
+    for t in tiles:
+        t0 = time.perf_counter()
+        overlay_plan(proj, *t, positions, **settings)
+        t_warm.append(time.perf_counter() - t0)
+    mc, mw = statistics.median(t_cold), statistics.median(t_warm)
+    print(f"planning/tile   uncached median {mc * 1e3:.2f} ms (mean "
+          f"{statistics.mean(t_cold) * 1e3:.2f}), cached (overlay_plan, incl. sync) median "
+          f"{mw * 1e3:.3f} ms: {mc / mw:.0f}x  (target >= 10x)")
+    print(f"                over {len(tiles)} map tiles: {st.candidates} candidates, "
+          f"{st.fed} compared, {st.drawn} drawn")
+    if first and again:
+        fv = statistics.median(r[True].total_s for r in first)
+        av = statistics.median(r[True].total_s for r in again)
+        print(f"view, culled    first visit median {fv * 1e3:.0f} ms, revisit (plans and "
+              f"tiles cached) median {av * 1e3:.0f} ms: {fv / av:.1f}x")
+
+    # Where to run it: the browser would need every touched mosaic's masks; the server sends
+    # a plan of a few hundred bytes per map tile.
+    touched = {p for t in tiles for p in (m.point for m in ov.index.query(
+        ov.grid.tile_bounds(*t)))}
+    mbytes = sum((proj.tiles_dir / ov.index.by_point[p].layer_id / "masks.npz").stat().st_size
+                 for p in touched)
+    pbytes = [len(json.dumps(overlay_plan(proj, *t, positions, **settings))) for t in tiles]
+    print(f"where to run    server: plan JSON median {statistics.median(pbytes):.0f} B per map "
+          f"tile; browser: would first download masks of {len(touched)} mosaics = "
+          f"{mbytes / 1e6:.2f} MB")
+
+    # Index: STRtree vs brute force (the paper used a quadtree).
+    boxes = [ov.grid.tile_bounds(*t) for t in tiles]
+    for name, fn in (("STRtree", ov.index.query), ("brute numpy", ov.index.query_brute)):
+        t0 = time.perf_counter()
+        for _ in range(20):
+            for b in boxes:
+                fn(b)
+        dt = (time.perf_counter() - t0) / (20 * len(boxes))
+        print(f"index query     {name:<12} {dt * 1e6:7.1f} us per map tile "
+              f"({len(ov.index)} mosaics)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,171 @@
+"""Benchmark: rovermap's basemap pyramid builder against plain ``vips dzsave``.
+
+Generates a textured single-band 8-bit image (HiRISE RED-like; multi-scale smoothed noise
+tiled with libvips and perturbed by fresh Gaussian noise, so no two tiles are equal) as an
+uncompressed tiled GeoTIFF in a Mars equirectangular CRS (generation not timed), then cuts it
+into 256-pixel tiles
+
+* with Debian's ``vips dzsave`` CLI (google layout, no overlap, one-tile depth), and
+* with ``rovermap.pyramid.build_pyramid`` (the same through pyvips + the z/x/y renaming,
+  pyramid.json, atomic rename),
+
+on the same input, in the same run and the same tile format (JPEG Q85 for the comparison;
+WebP Q80 reported too).  Each build runs as its own subprocess; its peak memory is that
+child's ``ru_maxrss`` (``os.wait4``).  Prints megapixels/second, the ratio, peak memory and
+the time extrapolated to the paper's 7.89-gigapixel map (60763 x 129774).
+
+Reference on this machine: ``vips dzsave`` cuts 1 gigapixel into JPEG tiles in about 21 s with
+140 MiB peak.  Target: rovermap within 1.25x of ``vips dzsave``, peak memory under 1 GiB.
+
+    .venv/bin/python benchmarks/pyramid.py                  # 1000 megapixels
+    .venv/bin/python benchmarks/pyramid.py --megapixels 50  # quick run
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+PAPER_PIXELS = 60763 * 129774
+
+
+def generate(path: Path, width: int, height: int) -> None:
+    """A textured 8-bit GeoTIFF (tiled, uncompressed), streamed by libvips."""
+    import numpy as np
+    import pyvips
+    import rasterio
+    from rasterio.transform import from_origin
+    from scipy import ndimage
+
+    from rovermap.body import MARS, equirectangular_crs
+
+    rng = np.random.default_rng(42)
+    n = 2048
+    base = np.zeros((n, n))
+    for sigma, amp in ((64, 1.0), (16, 0.5), (4, 0.25), (1, 0.15)):
+        base += amp * ndimage.gaussian_filter(rng.standard_normal((n, n)), sigma, mode="wrap") \
+            * sigma ** 0.5
+    base = (base - base.mean()) / base.std()
+    tex = np.clip(128 + 40 * base, 0, 255).astype(np.uint8)
+    t = pyvips.Image.new_from_memory(tex.tobytes(), n, n, 1, "uchar")
+    big = t.replicate(math.ceil(width / n), math.ceil(height / n)).crop(0, 0, width, height)
+    # a slow brightness gradient and fresh noise: every tile differs
+    grad = pyvips.Image.xyz(width, height)[0] * (30.0 / width)
+    noise = pyvips.Image.gaussnoise(width, height, sigma=6.0, mean=0.0)
+    img = (big + grad + noise - 15).cast("uchar")
+    img.tiffsave(str(path), tile=True, tile_width=256, tile_height=256, compression="none",
+                 bigtiff=True)
+    with rasterio.open(path, "r+") as ds:  # make it a GeoTIFF (Gale crater, 0.25 m/px)
+        ds.crs = equirectangular_crs(MARS, 0.0).to_wkt()
+        ds.transform = from_origin(8_142_406.0, -276_455.0, 0.25, 0.25)
+
+
+def run(cmd: list[str], label: str) -> tuple[float, int, str]:
+    """Run ``cmd``; return (wall seconds, peak RSS bytes of the child, its stdout)."""
+    t0 = time.perf_counter()
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    _, status, ru = os.wait4(p.pid, 0)
+    dt = time.perf_counter() - t0
+    p.returncode = os.waitstatus_to_exitcode(status)
+    out = p.stdout.read() if p.stdout else ""
+    err = p.stderr.read() if p.stderr else ""
+    if p.returncode != 0:
+        raise SystemExit(f"{label} failed ({p.returncode}): {err[-2000:]}")
+    return dt, ru.ru_maxrss * 1024, out
+
+
+def tree_stats(root: Path) -> tuple[int, int]:
+    n = size = 0
+    for dirpath, _, files in os.walk(root):
+        for f in files:
+            if f.endswith((".jpg", ".webp", ".png")):
+                n += 1
+                size += os.path.getsize(os.path.join(dirpath, f))
+    return n, size
+
+
+ROVERMAP_CHILD = """
+import sys, time
+from pathlib import Path
+t0 = time.perf_counter()
+from rovermap.pyramid import build_pyramid
+t1 = time.perf_counter()
+info = build_pyramid(Path(sys.argv[1]), Path(sys.argv[2]), fmt=sys.argv[3],
+                     quality=int(sys.argv[4]), progress=False)
+t2 = time.perf_counter()
+print(f"import {t1 - t0:.2f} s, build {t2 - t1:.2f} s, max_zoom {info['max_zoom']}")
+"""
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--megapixels", type=float, default=1000.0,
+                    help="size of the generated image (default 1000 = 1 gigapixel)")
+    ap.add_argument("--no-webp", action="store_true", help="skip the WebP runs")
+    ap.add_argument("--tmp", default="/tmp", help="parent folder of the temporary work dir")
+    args = ap.parse_args()
+
+    import pyvips
+
+    npix_target = args.megapixels * 1e6
+    # the paper's map aspect (60763 x 129774), width a multiple of 256
+    width = max(256, round(math.sqrt(npix_target * 60763 / 129774)))
+    height = max(256, round(npix_target / width))
+    npix = width * height
+    vips_version = subprocess.run(["vips", "--version"], capture_output=True, text=True
+                                  ).stdout.strip()
+    print(f"image: {width} x {height} = {npix / 1e6:.1f} Mpx, 1 band uint8, tiled TIFF")
+    print(f"reference CLI: {vips_version} (Debian libvips-tools); "
+          f"pyvips {pyvips.__version__} with libvips "
+          f"{pyvips.version(0)}.{pyvips.version(1)}.{pyvips.version(2)} (pyvips-binary)")
+    print(f"cpus: {os.cpu_count()}")
+    work = Path(tempfile.mkdtemp(prefix="rovermap-bench-", dir=args.tmp))
+    try:
+        src = work / "texture.tif"
+        t0 = time.perf_counter()
+        generate(src, width, height)
+        print(f"generated {src.stat().st_size / 2**20:.0f} MiB in "
+              f"{time.perf_counter() - t0:.1f} s (not timed)")
+        results: dict[str, tuple[float, int, int, int]] = {}
+        formats = [("jpeg", "jpg", 85)] + ([] if args.no_webp else [("webp", "webp", 80)])
+        for fmt, ext, q in formats:
+            out = work / f"vips-{fmt}"
+            cmd = ["vips", "dzsave", str(src), str(out), "--layout", "google",
+                   "--tile-size", "256", "--overlap", "0", "--depth", "onetile",
+                   "--suffix", f".{ext}[Q={q}]", "--strip", "--background", "0"]
+            dt, rss, _ = run(cmd, "vips dzsave")
+            n, size = tree_stats(out)
+            shutil.rmtree(out)
+            results[f"vips dzsave {fmt}"] = (dt, rss, n, size)
+            out = work / "layers" / f"rovermap-{fmt}"
+            dt, rss, msg = run([sys.executable, "-c", ROVERMAP_CHILD, str(src), str(out),
+                                fmt, str(q)], "rovermap")
+            n, size = tree_stats(out)
+            shutil.rmtree(work / "layers")
+            results[f"rovermap {fmt}"] = (dt, rss, n, size)
+            print(f"  rovermap {fmt} child: {msg.strip()}")
+        print()
+        print(f"{'build':<20}{'wall s':>9}{'Mpx/s':>9}{'peak MiB':>10}{'tiles':>8}"
+              f"{'MiB out':>9}{'7.89 Gpx (min)':>16}")
+        for k, (dt, rss, n, size) in results.items():
+            print(f"{k:<20}{dt:>9.2f}{npix / 1e6 / dt:>9.1f}{rss / 2**20:>10.0f}{n:>8}"
+                  f"{size / 2**20:>9.0f}{dt * PAPER_PIXELS / npix / 60:>16.1f}")
+        print()
+        for fmt, _, _ in formats:
+            r = results[f"rovermap {fmt}"][0] / results[f"vips dzsave {fmt}"][0]
+            print(f"ratio rovermap / vips dzsave ({fmt}): {r:.3f} (target <= 1.25 for jpeg)")
+        peak = max(v[1] for k, v in results.items() if k.startswith("rovermap"))
+        print(f"rovermap peak memory: {peak / 2**20:.0f} MiB (target < 1024 MiB)")
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    main()

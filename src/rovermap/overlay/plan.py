@@ -1,0 +1,266 @@
+"""The overlay plan of a map tile: which mosaic tiles to draw, back to front (paper, III.C).
+
+:func:`plan_tile` is the pure pipeline: candidates from the footprint index
+(:mod:`.index`), their masks from a mask source (:mod:`.cache`), fed top-most first to a
+:class:`~.cull.CoverageCuller`; the tiles it keeps are returned in draw order (bottom first),
+and a client draws exactly those.
+
+:class:`Overlay` holds the state of one project (index, masks, cached plans), and
+:func:`overlay_plan` is the one function the server calls for ``GET /api/overlay?z=&x=&y=``.
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+
+from ..errors import InputError
+from .cache import MaskStore, OverlayCache
+from .cull import BoolArray, CoverageCuller, placement_for
+from .index import (
+    Bounds,
+    MapGrid,
+    MosaicIndex,
+    PlacedMosaic,
+    ZChoice,
+    candidate_tiles,
+    intersects,
+)
+
+PlanEntry = tuple[int, int, int, int]
+"""A mosaic tile to draw: (point, mz, mx, my)."""
+
+DEFAULT_GRID = MapGrid()
+DEFAULT_EROSION = 3
+
+
+class MaskSource(Protocol):
+    def tile(self, mosaic: PlacedMosaic, z: int, x: int, y: int
+             ) -> tuple[BoolArray, BoolArray] | None: ...
+
+
+@dataclass
+class PlanStats:
+    """Counters of one :func:`plan_tile` call."""
+
+    candidates: int = 0
+    """Mosaic tiles whose footprint meets the map tile."""
+    with_data: int = 0
+    """Candidates that exist and have any valid pixel (what a client without culling draws)."""
+    fed: int = 0
+    """Candidates whose masks were compared."""
+    drawn: int = 0
+    done_early: bool = False
+    """The map tile was fully covered before the last candidate."""
+
+
+def plan_tile(index: MosaicIndex, masks: MaskSource, map_tile_bounds: Bounds,
+              map_resolution: float, *, z_choice: ZChoice = "finer",
+              erosion: int = DEFAULT_EROSION, cull: bool = True, tile_size: int = 256,
+              stats: PlanStats | None = None) -> list[PlanEntry]:
+    """The mosaic tiles to draw in one map tile, bottom first.
+
+    Candidates are the level-``mz`` tiles (``mz`` by :func:`~.index.choose_level`) of every
+    mosaic whose placed footprint meets the map tile.  Going top-most first, tile ``T`` with
+    mask ``M_T`` (in map pixels) is drawn iff ``E_k(M_T \\ C)`` is non-empty, ``C`` the union of
+    the masks drawn so far and ``E_k`` erosion by a ``k x k`` square (``k = erosion``); stop once
+    ``C`` covers the map tile.  The drawn list is then reversed into draw order.  With
+    ``cull=False``: every candidate with data, bottom first (the reference rendering).
+
+    Examples
+    --------
+    >>> info = {"extent": [0, 0, 4, 4], "resolution": 1.0, "max_zoom": 0, "tile_size": 4,
+    ...         "width": 4, "height": 4}
+    >>> full = np.ones((4, 4), bool)
+    >>> class Full:
+    ...     def tile(self, m, z, x, y): return full, full
+    >>> idx = MosaicIndex([PlacedMosaic(p, f"m{p}", info, p, (0.0, 0.0)) for p in (1, 2, 3)])
+    >>> plan_tile(idx, Full(), (0.0, 0.0, 4.0, 4.0), 1.0, tile_size=4)   # 3 is on top
+    [(3, 0, 0, 0)]
+    >>> plan_tile(idx, Full(), (0.0, 0.0, 4.0, 4.0), 1.0, tile_size=4, cull=False)
+    [(1, 0, 0, 0), (2, 0, 0, 0), (3, 0, 0, 0)]
+    """
+    st = stats if stats is not None else PlanStats()
+    cands = list(candidate_tiles(index, map_tile_bounds, map_resolution, z_choice))
+    st.candidates += len(cands)
+    if not cull:
+        out = [(m.point, mz, mx, my) for m, mz, mx, my in cands
+               if masks.tile(m, mz, mx, my) is not None]
+        st.with_data += len(out)
+        st.drawn += len(out)
+        return out
+    culler = CoverageCuller((tile_size, tile_size), erosion)
+    chosen: list[PlanEntry] = []
+    for m, mz, mx, my in reversed(cands):
+        if culler.is_done:
+            st.done_early = True
+            break
+        t = masks.tile(m, mz, mx, my)
+        if t is None:
+            continue
+        st.fed += 1
+        pl = placement_for(m.tile_bounds(mz, mx, my), map_tile_bounds, map_resolution)
+        if culler.feed(t[0], pl, t[1]):
+            chosen.append((m.point, mz, mx, my))
+    chosen.reverse()
+    st.drawn += len(chosen)
+    return chosen
+
+
+PositionsLike = Mapping[int, Sequence[float]] | np.ndarray | Sequence[Sequence[float]]
+
+
+def _position(positions: PositionsLike | None, point: int) -> tuple[float, float] | None:
+    if positions is None:
+        return None
+    if isinstance(positions, Mapping):
+        p = positions.get(point)
+    else:
+        p = positions[point] if 0 <= point < len(positions) else None
+    if p is None:
+        return None
+    x, y = float(p[0]), float(p[1])
+    return (x, y) if np.isfinite(x) and np.isfinite(y) else None
+
+
+class Overlay:
+    """The dynamic overlay of one project: footprint index, mask store and plan cache.
+
+    :meth:`update` takes the current mosaics (placed at their current positions) and
+    invalidates exactly the cached plans they affect; :meth:`plan` answers one map tile.
+    Thread-safe (one lock).
+    """
+
+    def __init__(self, tiles_dir: Path | None = None, *, grid: MapGrid = DEFAULT_GRID,
+                 erosion: int = DEFAULT_EROSION, z_choice: ZChoice = "finer",
+                 mask_factor: int = 1, masks: MaskSource | None = None,
+                 cache_size: int = 200_000) -> None:
+        self.tiles_dir = tiles_dir
+        self.grid = grid
+        self.erosion = erosion
+        self.z_choice: ZChoice = z_choice
+        self.store = MaskStore(factor=mask_factor)
+        self.masks: MaskSource = masks if masks is not None else self.store
+        self.cache = OverlayCache(grid, cache_size)
+        self.index = MosaicIndex([])
+        self.version: Any = None
+        self._key: Any = None
+        self._lock = threading.RLock()
+
+    def update(self, mosaics: Sequence[PlacedMosaic]) -> int:
+        """Make ``mosaics`` the current set; returns the number of cached plans dropped."""
+        with self._lock:
+            old = self.index.by_point
+            new = {m.point: m for m in mosaics}
+            dropped = 0
+            for p in old.keys() | new.keys():
+                a, b = old.get(p), new.get(p)
+                if a is not None and b is not None and a.signature() == b.signature() \
+                        and a.bounds == b.bounds:
+                    continue
+                if a is not None and b is not None and a.pyramid_dir is not None \
+                        and dict(a.info) != dict(b.info):
+                    self.store.forget(a.pyramid_dir)
+                dropped += self.cache.invalidate_mosaic(
+                    p, None if a is None else a.bounds, None if b is None else b.bounds)
+            self.index = MosaicIndex(mosaics)
+            return dropped
+
+    def signature(self, b: Bounds) -> tuple[Any, ...]:
+        return tuple(m.signature() for m in self.index.query(b))
+
+    def plan(self, z: int, x: int, y: int, *, stats: PlanStats | None = None
+             ) -> tuple[list[PlanEntry], bool]:
+        """The plan of map tile ``(z, x, y)`` and whether it came from the cache."""
+        with self._lock:
+            b = self.grid.tile_bounds(z, x, y)
+            sig = self.signature(b)
+            got = self.cache.get((z, x, y), sig)
+            if got is not None:
+                return got, True
+            plan = plan_tile(self.index, self.masks, b, self.grid.resolution(z),
+                             z_choice=self.z_choice, erosion=self.erosion,
+                             tile_size=self.grid.tile_size, stats=stats)
+            self.cache.put((z, x, y), sig, plan)
+            return plan, False
+
+    def sync(self, project: Any, positions: PositionsLike | None) -> None:
+        """Bring the state in line with ``project.mosaics()`` placed at ``positions``
+        (point -> (x, y), or an (n, 2) array indexed by point; default: the reported
+        traverse positions)."""
+        with self._lock:
+            version = project.get_meta("mosaics_version", 0)
+            if version != self.version or self._rows is None:
+                self._rows = project.mosaics()
+                self.version = version
+            if positions is None:
+                trav = project.traverse()
+                positions = trav.xy if trav is not None else {}
+            placed = []
+            for r in self._rows:
+                pos = _position(positions, int(r["point"]))
+                if pos is None:
+                    continue
+                placed.append(PlacedMosaic(
+                    int(r["point"]), str(r["layer_id"]), r["info"], int(r["draw_order"]), pos,
+                    project.tiles_dir / str(r["layer_id"])))
+            key = (version, tuple((m.point, m.position) for m in placed))
+            if key != self._key:
+                self.update(placed)
+                self._key = key
+
+    _rows: list[dict[str, Any]] | None = None
+
+
+_SERVICES: dict[tuple[str, str], Overlay] = {}
+_SERVICES_LOCK = threading.Lock()
+
+
+def overlay_service(project: Any, **settings: Any) -> Overlay:
+    """The :class:`Overlay` of a project (one per tiles folder and settings, kept for the
+    process so that masks and plans stay cached across requests)."""
+    key = (str(Path(project.tiles_dir).resolve()), json.dumps(settings, sort_keys=True,
+                                                              default=str))
+    with _SERVICES_LOCK:
+        ov = _SERVICES.get(key)
+        if ov is None:
+            ov = _SERVICES[key] = Overlay(Path(project.tiles_dir), **settings)
+        return ov
+
+
+def overlay_plan(project: Any, z: int, x: int, y: int,
+                 positions: PositionsLike | None = None, **settings: Any) -> dict[str, Any]:
+    """``GET /api/overlay?z=&x=&y=``: the mosaic tiles to draw in map tile ``(z, x, y)`` of the
+    overlay grid, bottom first.
+
+    ``positions``: the locations' current corrected positions (point -> (x, y), or an (n, 2)
+    array indexed by point); default the reported traverse.  ``settings`` go to
+    :class:`Overlay` (``grid``, ``erosion``, ``z_choice``, ``mask_factor``).
+
+    Returns ``{z, x, y, bounds, resolution, grid, version, cached, tiles: [{point, layer, z,
+    x, y, url}]}`` where ``url`` follows the mosaic's pyramid ``path`` under ``/tiles/<layer>/``.
+    """
+    if z < 0 or z > 40:
+        raise InputError(f"overlay zoom {z} out of range 0..40")
+    ov = overlay_service(project, **settings)
+    ov.sync(project, positions)
+    plan, cached = ov.plan(int(z), int(x), int(y))
+    tiles = []
+    for point, mz, mx, my in plan:
+        m = ov.index.by_point[point]
+        path = str(m.info.get("path", "{z}/{x}/{y}." + str(m.info.get("ext", "webp"))))
+        tiles.append({"point": point, "layer": m.layer_id, "z": mz, "x": mx, "y": my,
+                      "url": f"/tiles/{m.layer_id}/" + path.format(z=mz, x=mx, y=my)})
+    return {"z": z, "x": x, "y": y, "bounds": list(ov.grid.tile_bounds(z, x, y)),
+            "resolution": ov.grid.resolution(z), "grid": ov.grid.to_dict(),
+            "version": ov.version, "cached": cached, "tiles": tiles}
+
+
+__all__ = ["DEFAULT_GRID", "Overlay", "PlanEntry", "PlanStats", "intersects", "overlay_plan",
+           "overlay_service", "plan_tile"]

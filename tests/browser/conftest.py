@@ -1,0 +1,219 @@
+"""Browser tests: the real server (`rovermap serve`) on a small project, driven through
+Debian's Chromium with Python Playwright.
+
+The project comes from ``rovermap demo --size 1024 --no-serve`` when that command exists;
+until it does, :mod:`fixture_project` builds an equivalent small project with the library.
+Screenshots go to ``tests/browser/screenshots/`` (git-ignored).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import importlib.util
+import json
+import os
+import shutil
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+HERE = Path(__file__).resolve().parent
+REPO = HERE.parents[1]
+SCREENSHOTS = HERE / "screenshots"
+CHROMIUM = "/usr/bin/chromium"
+CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
+                 "--disable-component-update", "--disable-sync", "--no-first-run"]
+VIEWPORT = {"width": 1280, "height": 800}
+
+
+def _rovermap() -> list[str]:
+    exe = Path(sys.executable).with_name("rovermap")
+    return [str(exe)] if exe.exists() else [sys.executable, "-m", "rovermap.cli"]
+
+
+def _demo_available() -> bool:
+    r = subprocess.run([*_rovermap(), "demo", "--help"], capture_output=True, text=True,
+                       timeout=60)
+    return r.returncode == 0 and "--no-serve" in r.stdout
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _get_json(url: str) -> Any:
+    with urllib.request.urlopen(url, timeout=5) as r:
+        return json.loads(r.read())
+
+
+def _load_fixture_builder() -> Any:
+    spec = importlib.util.spec_from_file_location("rovermap_browser_fixture",
+                                                  HERE / "fixture_project.py")
+    assert spec and spec.loader
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.fixture(scope="session")
+def project_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A small project folder: the demo (1024 px) or, before it exists, the fixture."""
+    root = tmp_path_factory.mktemp("browser") / "data"
+    if _demo_available():
+        subprocess.run([*_rovermap(), "--data", str(root), "demo", "--size", "1024",
+                        "--no-serve"], check=True, timeout=300, capture_output=True)
+    else:
+        _load_fixture_builder().build(root)
+    return root
+
+
+@pytest.fixture(scope="session")
+def server(project_dir: Path) -> Iterator[str]:
+    """`rovermap serve` in a subprocess; yields its base URL."""
+    if not Path(CHROMIUM).exists():
+        pytest.skip(f"{CHROMIUM} is not installed (apt-get install chromium)")
+    port = _free_port()
+    log = open(project_dir.parent / "server.log", "w")  # noqa: SIM115
+    proc = subprocess.Popen(
+        [*_rovermap(), "--data", str(project_dir), "serve", "--port", str(port),
+         "--workers", "1"],
+        stdout=log, stderr=subprocess.STDOUT, cwd=REPO,
+        env={**os.environ, "ROVERMAP_WEB_DIR": str(REPO / "web")},
+    )
+    base = f"http://127.0.0.1:{port}"
+    deadline = time.monotonic() + 30
+    while True:
+        try:
+            _get_json(base + "/api/site")
+            break
+        except OSError:
+            if proc.poll() is not None or time.monotonic() > deadline:
+                proc.kill()
+                log.close()
+                raise RuntimeError("rovermap serve did not start:\n" +
+                                   (project_dir.parent / "server.log").read_text()) from None
+            time.sleep(0.1)
+    yield base
+    proc.terminate()
+    try:
+        proc.wait(timeout=10)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+    log.close()
+
+
+@pytest.fixture(scope="session")
+def browser() -> Iterator[Any]:
+    from playwright.sync_api import sync_playwright
+
+    if not Path(CHROMIUM).exists():
+        pytest.skip(f"{CHROMIUM} is not installed")
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=CHROMIUM_ARGS)
+        yield b
+        b.close()
+
+
+class MapPage:
+    """A loaded map page with helpers over ``window.rovermap``."""
+
+    def __init__(self, page: Any, base: str) -> None:
+        self.page = page
+        self.base = base
+        self.errors: list[str] = []
+        page.on("pageerror", lambda e: self.errors.append(str(e)))
+
+    def open(self) -> MapPage:
+        self.page.goto(self.base + "/")
+        self.page.wait_for_selector("body[data-ready=true]", timeout=15000)
+        self.settle()
+        return self
+
+    def js(self, expr: str, arg: Any = None) -> Any:
+        """Evaluate ``expr`` (a function of ``(rm, arg)``) on ``window.rovermap``."""
+        return self.page.evaluate(f"([arg]) => {{ const rm = window.rovermap; return ({expr}); }}",
+                                  [arg])
+
+    def settle(self, ms: int = 60) -> None:
+        """Wait for pending animations and one rendered frame."""
+        self.page.wait_for_function("() => !window.rovermap.view.getAnimating()")
+        self.page.evaluate("() => new Promise(r => { window.rovermap.map.once('rendercomplete',"
+                           " r); window.rovermap.map.render(); setTimeout(r, 2000); })")
+        self.page.wait_for_timeout(ms)
+
+    def set_view(self, center: list[float], percent: float) -> None:
+        self.js("(rm.view.setCenter(arg[0]), rm.view.setResolution(rm.fullResolution * 100 / "
+                "arg[1]), true)", [center, percent])
+        self.settle()
+
+    def map_box(self) -> dict[str, float]:
+        return self.page.locator("#map").bounding_box()
+
+    def pixel_of(self, x: float, y: float) -> tuple[float, float]:
+        """Page pixel of site coordinate (x, y)."""
+        px = self.js("rm.map.getPixelFromCoordinate(arg)", [x, y])
+        box = self.map_box()
+        return box["x"] + px[0], box["y"] + px[1]
+
+    def coord_at(self, px: float, py: float) -> list[float]:
+        """Site coordinate under page pixel (px, py)."""
+        box = self.map_box()
+        return self.js("rm.map.getCoordinateFromPixel(arg)", [px - box["x"], py - box["y"]])
+
+    def shot(self, name: str) -> Path:
+        SCREENSHOTS.mkdir(exist_ok=True)
+        p = SCREENSHOTS / f"{name}.png"
+        self.page.screenshot(path=str(p))
+        return p
+
+
+@pytest.fixture
+def map_page(browser: Any, server: str) -> Iterator[MapPage]:
+    ctx = browser.new_context(viewport=VIEWPORT, accept_downloads=True)
+    page = ctx.new_page()
+    mp = MapPage(page, server).open()
+    yield mp
+    errors = list(mp.errors)
+    ctx.close()
+    assert not errors, f"page errors: {errors}"
+
+
+@pytest.fixture
+def new_map_page(browser: Any, server: str) -> Iterator[Any]:
+    """A factory of further pages (for the shared-editing tests)."""
+    ctxs: list[Any] = []
+
+    def make() -> MapPage:
+        ctx = browser.new_context(viewport=VIEWPORT)
+        ctxs.append(ctx)
+        return MapPage(ctx.new_page(), server).open()
+
+    yield make
+    for c in ctxs:
+        with contextlib.suppress(Exception):
+            c.close()
+
+
+@pytest.fixture
+def api(server: str) -> Any:
+    """Tiny JSON client for checking what the server stored."""
+    import httpx
+
+    with httpx.Client(base_url=server, timeout=10) as c:
+        yield c
+
+
+def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
+    readme = SCREENSHOTS / "map.png"
+    if exitstatus == 0 and readme.exists():
+        shutil.copyfile(readme, REPO / "docs" / "screenshot.png")

@@ -1,0 +1,143 @@
+/**
+ * @module sync
+ * Shared state with the server: the traverse version this page shows, reloading it when the
+ * change stream (`GET /api/stream`) announces a newer one, and sending edits (corrections,
+ * resets, undo, redo) with `base_version`.  A 409 on a stale edit shows a clear conflict
+ * message and refreshes: never a silent overwrite.
+ */
+import * as api from './api/client.js';
+import { fromJson } from './traverse.js';
+
+/**
+ * @typedef {Object} SyncOptions
+ * @property {import('./traverse.js').TraverseView} view
+ * @property {import('./status.js').Messages} messages
+ * @property {import('./loading.js').LoadingIndicator} loading
+ * @property {() => void} [onReload]  After every reload (refresh the details panel, mosaics).
+ */
+
+export class Sync {
+  /** @param {SyncOptions} options */
+  constructor(options) {
+    this.view = options.view;
+    this.messages = options.messages;
+    this.loading = options.loading;
+    this.onReload = options.onReload || (() => {});
+    /** @type {number} The version shown. */
+    this.version = -1;
+    /** @type {number} The traverse import version shown. */
+    this.traverseVersion = -1;
+    /** @type {Promise<void> | null} */
+    this.reloading_ = null;
+    this.again_ = false;
+    /** @type {EventSource | null} */
+    this.stream = null;
+    /** @type {boolean} Hold reloads (during a drag) until released. */
+    this.hold = false;
+    this.held_ = false;
+    /** Number of reloads done (tests). */
+    this.reloads = 0;
+  }
+
+  /** Load the traverse now (coalescing concurrent calls). */
+  async reload() {
+    if (this.hold) {
+      this.held_ = true;
+      return;
+    }
+    if (this.reloading_) {
+      this.again_ = true;
+      return this.reloading_;
+    }
+    this.reloading_ = (async () => {
+      this.loading.job('traverse', true);
+      try {
+        do {
+          this.again_ = false;
+          const t = await api.getTraverse();
+          if (this.hold) {
+            this.held_ = true;
+            break;
+          }
+          this.version = t.version;
+          this.view.setData(fromJson(t));
+          this.reloads++;
+          this.onReload();
+        } while (this.again_);
+      } catch (err) {
+        this.messages.show(`Could not load the traverse: ${/** @type {Error} */ (err).message}`,
+          'error');
+      } finally {
+        this.loading.job('traverse', false);
+        this.reloading_ = null;
+      }
+    })();
+    return this.reloading_;
+  }
+
+  /** Stop holding reloads; reload if one was asked for meanwhile. */
+  release() {
+    this.hold = false;
+    if (this.held_) {
+      this.held_ = false;
+      this.reload();
+    }
+  }
+
+  /** Subscribe to the change stream. */
+  subscribe() {
+    this.stream = api.openStream((v) => {
+      const tv = v.traverse_version;
+      const reimported = tv !== undefined && this.traverseVersion >= 0 &&
+        tv !== this.traverseVersion;
+      if (tv !== undefined) {
+        this.traverseVersion = tv;
+      }
+      if (v.version > this.version || reimported) {
+        this.reload();
+      }
+    });
+  }
+
+  /**
+   * Send an edit; on success show it, on 409 say so and refresh.
+   * @param {string} what  Description for messages ("the correction of location 12").
+   * @param {(base: number) => Promise<{version: number}>} send
+   * @returns {Promise<boolean>} True when the server took it.
+   */
+  async edit(what, send) {
+    const base = this.version;
+    try {
+      const r = await send(base);
+      this.version = Math.max(this.version, r.version);
+      this.messages.clear();
+      await this.reload();
+      return true;
+    } catch (err) {
+      const e = /** @type {api.ApiError} */ (err);
+      if (e instanceof api.ApiError && e.conflict) {
+        const now = e.body.current_version;
+        if (now !== undefined && now !== base) {
+          this.messages.show(
+            `Conflict: someone else corrected the traverse (now version ${now}, you had ` +
+            `${base}) — refreshed; ${what} was not applied. Check the path and try again.`,
+            'conflict');
+        } else {
+          this.messages.show(`${capital(what)} was not applied: ${e.message}`, 'conflict', 6000);
+        }
+      } else {
+        this.messages.show(`${capital(what)} failed: ${e.message}`, 'error');
+      }
+      await this.reload();
+      return false;
+    }
+  }
+}
+
+/**
+ * @param {string} s
+ * @returns {string}
+ */
+function capital(s) {
+  return s.charAt(0).toUpperCase() + s.slice(1);
+}
