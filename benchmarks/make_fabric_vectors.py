@@ -71,7 +71,7 @@ def cases() -> list[dict[str, Any]]:
     out.append(case("random walk, 7 anchors", walk, anchors))
     out.append(case("random walk literal", walk, anchors, (0.0, 0.0)))
     # large coordinates (projected metres far from the origin)
-    far = line + [1.5e6, -8.6e5]
+    far = line + np.array([1.5e6, -8.6e5])
     out.append(case("far from origin", far, {20: (1.5e6 + 103.0, -8.6e5 + 7.0)}))
     return out
 

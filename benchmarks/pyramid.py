@@ -32,60 +32,75 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 PAPER_PIXELS = 60763 * 129774
 
 
-def generate(path: Path, width: int, height: int) -> None:
-    """A textured 8-bit GeoTIFF (tiled, uncompressed), streamed by libvips."""
+def _texture(n: int, seed: int) -> Any:
+    """A periodic n x n multi-scale texture (Gaussian-filtered noise, filtered by FFT)."""
     import numpy as np
+
+    rng = np.random.default_rng(seed)
+    f = np.fft.fftfreq(n)
+    f2 = f[:, None] ** 2 + f[None, :] ** 2
+    gain = sum(amp * np.sqrt(sig) * np.exp(-2 * np.pi ** 2 * sig ** 2 * f2)
+               for sig, amp in ((64, 1.0), (16, 0.5), (4, 0.25), (1, 0.15)))
+    base = np.fft.ifft2(np.fft.fft2(rng.standard_normal((n, n))) * gain).real
+    base = (base - base.mean()) / base.std()
+    return np.clip(128 + 40 * base, 0, 255).astype(np.uint8)
+
+
+def generate(path: Path, width: int, height: int) -> None:
+    """A textured 8-bit GeoTIFF (tiled, uncompressed), streamed by libvips.
+
+    Three periodic textures of coprime sizes (2048, 1531, 509 px) are replicated and mixed, so
+    the pattern does not repeat within the image and no two tiles are equal.
+    """
+    import warnings
+
     import pyvips
     import rasterio
     from rasterio.transform import from_origin
-    from scipy import ndimage
 
     from rovermap.body import MARS, equirectangular_crs
 
-    rng = np.random.default_rng(42)
-    n = 2048
-    base = np.zeros((n, n))
-    for sigma, amp in ((64, 1.0), (16, 0.5), (4, 0.25), (1, 0.15)):
-        base += amp * ndimage.gaussian_filter(rng.standard_normal((n, n)), sigma, mode="wrap") \
-            * sigma ** 0.5
-    base = (base - base.mean()) / base.std()
-    tex = np.clip(128 + 40 * base, 0, 255).astype(np.uint8)
-    t = pyvips.Image.new_from_memory(tex.tobytes(), n, n, 1, "uchar")
-    big = t.replicate(math.ceil(width / n), math.ceil(height / n)).crop(0, 0, width, height)
-    # a slow brightness gradient and fresh noise: every tile differs
-    grad = pyvips.Image.xyz(width, height)[0] * (30.0 / width)
-    noise = pyvips.Image.gaussnoise(width, height, sigma=6.0, mean=0.0)
-    img = (big + grad + noise - 15).cast("uchar")
+    ims = []
+    for n, seed in ((2048, 1), (1531, 2), (509, 3)):
+        t = pyvips.Image.new_from_memory(_texture(n, seed).tobytes(), n, n, 1, "uchar")
+        ims.append(t.replicate(math.ceil(width / n), math.ceil(height / n))
+                   .crop(0, 0, width, height))
+    img = ((ims[0].cast("ushort") * 2 + ims[1] + ims[2]) >> 2).cast("uchar")
     img.tiffsave(str(path), tile=True, tile_width=256, tile_height=256, compression="none",
                  bigtiff=True)
-    with rasterio.open(path, "r+") as ds:  # make it a GeoTIFF (Gale crater, 0.25 m/px)
-        ds.crs = equirectangular_crs(MARS, 0.0).to_wkt()
-        ds.transform = from_origin(8_142_406.0, -276_455.0, 0.25, 0.25)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        with rasterio.open(path, "r+") as ds:  # make it a GeoTIFF (Gale crater, 0.25 m/px)
+            ds.crs = equirectangular_crs(MARS, 0.0).to_wkt()
+            ds.transform = from_origin(8_142_406.0, -276_455.0, 0.25, 0.25)
 
 
 def run(cmd: list[str], label: str) -> tuple[float, int, str]:
-    """Run ``cmd``; return (wall seconds, peak RSS bytes of the child, its stdout)."""
+    """Run ``cmd`` under ``/usr/bin/time``; return (wall s, peak RSS bytes, its stdout).
+
+    (``ru_maxrss`` of a child forked straight from this Python process would include this
+    process's own RSS at fork time, so the small ``time`` binary forks the child instead.)
+    """
     t0 = time.perf_counter()
-    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    _, status, ru = os.wait4(p.pid, 0)
+    p = subprocess.run(["/usr/bin/time", "-f", "MAXRSS_KB=%M", *cmd], capture_output=True,
+                       text=True, check=False)
     dt = time.perf_counter() - t0
-    p.returncode = os.waitstatus_to_exitcode(status)
-    out = p.stdout.read() if p.stdout else ""
-    err = p.stderr.read() if p.stderr else ""
     if p.returncode != 0:
-        raise SystemExit(f"{label} failed ({p.returncode}): {err[-2000:]}")
-    return dt, ru.ru_maxrss * 1024, out
+        raise SystemExit(f"{label} failed ({p.returncode}): {p.stderr[-2000:]}")
+    kb = [ln for ln in p.stderr.splitlines() if ln.startswith("MAXRSS_KB=")][-1]
+    return dt, int(kb.split("=")[1]) * 1024, p.stdout
 
 
 def tree_stats(root: Path) -> tuple[int, int]:
     n = size = 0
     for dirpath, _, files in os.walk(root):
         for f in files:
-            if f.endswith((".jpg", ".webp", ".png")):
+            if f.endswith((".jpg", ".webp", ".png")) and f != "blank.png":
                 n += 1
                 size += os.path.getsize(os.path.join(dirpath, f))
     return n, size
@@ -109,6 +124,8 @@ def main() -> None:
     ap.add_argument("--megapixels", type=float, default=1000.0,
                     help="size of the generated image (default 1000 = 1 gigapixel)")
     ap.add_argument("--no-webp", action="store_true", help="skip the WebP runs")
+    ap.add_argument("--repeat", type=int, default=2,
+                    help="JPEG runs of each builder (alternating order; best is kept)")
     ap.add_argument("--tmp", default="/tmp", help="parent folder of the temporary work dir")
     args = ap.parse_args()
 
@@ -133,32 +150,44 @@ def main() -> None:
         generate(src, width, height)
         print(f"generated {src.stat().st_size / 2**20:.0f} MiB in "
               f"{time.perf_counter() - t0:.1f} s (not timed)")
+        from rovermap.pyramid import WEBP_EFFORT
+
         results: dict[str, tuple[float, int, int, int]] = {}
-        formats = [("jpeg", "jpg", 85)] + ([] if args.no_webp else [("webp", "webp", 80)])
-        for fmt, ext, q in formats:
-            out = work / f"vips-{fmt}"
-            cmd = ["vips", "dzsave", str(src), str(out), "--layout", "google",
-                   "--tile-size", "256", "--overlap", "0", "--depth", "onetile",
-                   "--suffix", f".{ext}[Q={q}]", "--strip", "--background", "0"]
-            dt, rss, _ = run(cmd, "vips dzsave")
-            n, size = tree_stats(out)
-            shutil.rmtree(out)
-            results[f"vips dzsave {fmt}"] = (dt, rss, n, size)
-            out = work / "layers" / f"rovermap-{fmt}"
-            dt, rss, msg = run([sys.executable, "-c", ROVERMAP_CHILD, str(src), str(out),
-                                fmt, str(q)], "rovermap")
-            n, size = tree_stats(out)
-            shutil.rmtree(work / "layers")
-            results[f"rovermap {fmt}"] = (dt, rss, n, size)
-            print(f"  rovermap {fmt} child: {msg.strip()}")
+        formats = [("jpeg", "jpg", 85, args.repeat)]
+        if not args.no_webp:
+            formats.append(("webp", "webp", 80, 1))
+        for fmt, ext, q, repeat in formats:
+            suffix = f".{ext}[Q={q}" + (f",effort={WEBP_EFFORT}]" if fmt == "webp" else "]")
+            vips_cmd = ["vips", "dzsave", str(src), str(work / "vips-out"), "--layout",
+                        "google", "--tile-size", "256", "--overlap", "0", "--depth",
+                        "onetile", "--suffix", suffix, "--strip", "--background", "0",
+                        "--skip-blanks", "-1"]
+            rm_cmd = [sys.executable, "-c", ROVERMAP_CHILD, str(src),
+                      str(work / "layers" / "rovermap-out"), fmt, str(q)]
+            for i in range(repeat):  # alternate the order; keep the best of each
+                order = [("vips dzsave", vips_cmd, work / "vips-out"),
+                         ("rovermap", rm_cmd, work / "layers")]
+                for label, cmd, out in order if i % 2 == 0 else order[::-1]:
+                    dt, rss, msg = run(cmd, label)
+                    n, size = tree_stats(out)
+                    shutil.rmtree(out)
+                    key = f"{label} {fmt}"
+                    print(f"  run {i + 1}: {key:<18} {dt:7.2f} s  {rss / 2**20:5.0f} MiB"
+                          + (f"  ({msg.strip()})" if msg.strip() else ""), flush=True)
+                    best = results.get(key)
+                    if best is None or dt < best[0]:
+                        results[key] = (dt, max(rss, best[1] if best else 0), n, size)
+                    else:
+                        results[key] = (best[0], max(rss, best[1]), best[2], best[3])
         print()
+        print(f"best of {args.repeat} (JPEG), 1 (WebP effort {WEBP_EFFORT}); peak = max over runs")
         print(f"{'build':<20}{'wall s':>9}{'Mpx/s':>9}{'peak MiB':>10}{'tiles':>8}"
               f"{'MiB out':>9}{'7.89 Gpx (min)':>16}")
         for k, (dt, rss, n, size) in results.items():
             print(f"{k:<20}{dt:>9.2f}{npix / 1e6 / dt:>9.1f}{rss / 2**20:>10.0f}{n:>8}"
                   f"{size / 2**20:>9.0f}{dt * PAPER_PIXELS / npix / 60:>16.1f}")
         print()
-        for fmt, _, _ in formats:
+        for fmt, *_ in formats:
             r = results[f"rovermap {fmt}"][0] / results[f"vips dzsave {fmt}"][0]
             print(f"ratio rovermap / vips dzsave ({fmt}): {r:.3f} (target <= 1.25 for jpeg)")
         peak = max(v[1] for k, v in results.items() if k.startswith("rovermap"))

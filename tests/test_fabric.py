@@ -80,7 +80,7 @@ def test_empty_path() -> None:
 
 
 def test_segment_bounds_and_anchor_arrays() -> None:
-    p, idx, xy = anchor_arrays(np.zeros((5, 2)), {3: (1, 1), 1: (2, 2)})
+    _, idx, xy = anchor_arrays(np.zeros((5, 2)), {3: (1, 1), 1: (2, 2)})
     assert idx.tolist() == [0, 1, 3]
     assert xy.tolist() == [[0, 0], [2, 2], [1, 1]]
     assert segment_bounds(5, idx).tolist() == [0, 1, 1, 2, 2]
@@ -88,7 +88,7 @@ def test_segment_bounds_and_anchor_arrays() -> None:
 
 def test_restretch_around_matches_full_recompute() -> None:
     rng = np.random.default_rng(3)
-    p = np.cumsum(rng.normal(size=(2000, 2)) + [1, 0], axis=0)
+    p = np.cumsum(rng.normal(size=(2000, 2)) + np.array([1.0, 0.0]), axis=0)
     anchors = {int(i): tuple(p[i] + rng.normal(size=2)) for i in range(100, 2000, 100)}
     _, idx, xy = anchor_arrays(p, anchors)
     out = stretch(p, anchors)
@@ -113,22 +113,28 @@ def test_translate_only() -> None:
     assert out.tolist() == [[0, 0], [1, 0], [2, 5], [3, 5]]
 
 
-@pytest.mark.skipif(not SPIRIT.exists(), reason=f"real data absent: {SPIRIT}")
-@pytest.mark.parametrize("every", [1, 5, 20])
-def test_spirit_fabric_beats_translation(every: int) -> None:
-    """Anchors at the first drive of every Nth site: p95 better, max within 2x translation."""
+@pytest.fixture(scope="module")
+def spirit() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    if not SPIRIT.exists():
+        pytest.skip(f"real data absent: {SPIRIT}")
     from rovermap.traverse import read_traverse_with_site
 
     trav, _ = read_traverse_with_site(SPIRIT, site=None)
     assert trav.corrected_xy is not None
-    rep, cor = trav.xy, trav.corrected_xy
-    first = np.concatenate([[0], np.nonzero(trav.site[1:] != trav.site[:-1])[0] + 1])
+    return trav.xy, trav.corrected_xy, trav.site
+
+
+@pytest.mark.parametrize("every", [1, 5, 20])
+def test_spirit_fabric_beats_translation(spirit: tuple, every: int) -> None:
+    """Anchors at the first drive of every Nth site: p95 better, max within 2x translation."""
+    rep, cor, site = spirit
+    first = np.concatenate([[0], np.nonzero(site[1:] != site[:-1])[0] + 1])
     idx = first[::every]
     anchors = {int(i): tuple(cor[i]) for i in idx}
     other = np.ones(len(rep), dtype=bool)
     other[idx] = False
     ef = np.hypot(*(stretch(rep, anchors) - cor)[other].T)
     et = np.hypot(*(translate_only(rep, anchors) - cor)[other].T)
+    assert np.isfinite(ef).all()
     assert np.percentile(ef, 95) < np.percentile(et, 95)
     assert ef.max() <= 2 * et.max()
-    assert np.isfinite(ef).all()

@@ -170,7 +170,7 @@ def _box_count(valid: npt.NDArray[np.bool_], k: int) -> npt.NDArray[np.int32]:
 
 
 def median_filter_valid(
-    grid: npt.ArrayLike, size: int = 7, *, workers: int | None = None
+    grid: npt.ArrayLike, size: int = 7, *, workers: int | None = None, chunk: int = _CHUNK
 ) -> npt.NDArray[np.float32]:
     """NaN-aware ``size x size`` median over the valid neighbours of each valid cell.
 
@@ -178,6 +178,8 @@ def median_filter_valid(
     (cut to the grid), the output is ``v_(c//2)`` for odd ``c`` and
     ``(v_(c/2-1) + v_(c/2)) / 2`` (float32) for even ``c``; NaN cells stay NaN.  Paper
     section III.A: "a 7 by 7 pixel median filter over the map".
+
+    ``workers`` threads (default: the CPU count, at most 8) sort chunks of ``chunk`` cells.
 
     Examples
     --------
@@ -210,8 +212,10 @@ def median_filter_valid(
     base = rr.astype(np.intp) * wp + cc  # window NW corner == the cell shifted by -r, -r
     res = np.empty(m, dtype=np.float32)
 
+    chunk = max(1, int(chunk))
+
     def run(a: int) -> None:
-        b = min(a + _CHUNK, m)
+        b = min(a + chunk, m)
         win = pflat[base[a:b, None] + offs[None, :]]
         win.sort(axis=1)
         c = counts[a:b]
@@ -220,9 +224,9 @@ def median_filter_valid(
         hi = win[ar, c // 2]
         res[a:b] = np.where(lo == hi, lo, (lo + hi) * np.float32(0.5))
 
-    starts = range(0, m, _CHUNK)
+    starts = range(0, m, chunk)
     nw = workers if workers is not None else min(os.cpu_count() or 1, 8)
-    if nw <= 1 or m <= _CHUNK:
+    if nw <= 1 or m <= chunk:
         for a in starts:
             run(a)
     else:
@@ -376,5 +380,5 @@ def hillshade(
     sun = (np.sin(az) * np.cos(alt), np.cos(az) * np.cos(alt), np.sin(alt))
     shade = (sun[2] - dzdx * sun[0] - dzdy * sun[1]) / np.sqrt(1.0 + dzdx**2 + dzdy**2)
     out = np.clip(shade, 0, 1) * 254 + 1
-    bad = ~np.isfinite(out)
+    bad = ~np.isfinite(out) | np.isnan(z)  # Horn's kernel does not use the centre cell
     return np.where(bad, 0, np.rint(np.nan_to_num(out))).astype(np.uint8)

@@ -55,6 +55,7 @@ site starts the thresholds change the 95th percentile by under 1 m.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from typing import Any
 
@@ -159,10 +160,7 @@ def _smoothstep(x: FloatArray) -> FloatArray:
 def _weights(chord: FloatArray, length: FloatArray, ratio: tuple[float, float]) -> FloatArray:
     lo, hi = ratio
     rho = np.where(length > 0, chord / np.where(length > 0, length, 1.0), 1.0)
-    if hi <= lo:
-        w = (rho >= lo).astype(np.float64)
-    else:
-        w = _smoothstep((rho - lo) / (hi - lo))
+    w = (rho >= lo).astype(np.float64) if hi <= lo else _smoothstep((rho - lo) / (hi - lo))
     return np.where(chord < MIN_CHORD_M, 0.0, w)
 
 
@@ -226,29 +224,27 @@ def stretch(
         nrm = np.where(nrm > 0, nrm, 1.0)
         cos = np.where(safe, cos / nrm, 1.0)
         sin = np.where(safe, sin / nrm, 0.0)
-    inner = seg < m - 1
-    j = seg[inner]
-    jt = seg[~inner]
-    out[~inner] = p[~inner] + corr[jt]
-    if m > 1 and j.size:
-        v = p[inner] - oa[j]
-        uj = u[j]
-        dot = (v * uj).sum(axis=1) * (k[j] - 1.0)
-        sx = v[:, 0] + dot * uj[:, 0]
-        sy = v[:, 1] + dot * uj[:, 1]
+    end = int(ia[-1])  # points [0, end) lie between anchors, [end, n) after the last one
+    out[end:] = p[end:] + corr[-1]
+    if m > 1 and end > 0:
+        j = seg[:end]
+        px, py = p[:end, 0], p[:end, 1]
+        vx = px - oa[j, 0]
+        vy = py - oa[j, 1]
+        ux, uy = u[j, 0], u[j, 1]
+        dot = (vx * ux + vy * uy) * (k - 1.0)[j]
+        sx = vx + dot * ux
+        sy = vy + dot * uy
         c, sn = cos[j], sin[j]
-        rx = c * sx - sn * sy
-        ry = sn * sx + c * sy
         lj = length[j]
-        ii = np.nonzero(inner)[0]
-        t = np.where(lj > 0, (s[ii] - s[ia[j]]) / np.where(lj > 0, lj, 1.0),
+        ii = np.arange(end)
+        t = np.where(lj > 0, (s[:end] - s[ia[j]]) / np.where(lj > 0, lj, 1.0),
                      (ii - ia[j]) / (ia[j + 1] - ia[j]))
-        de = e[j] - d[j]
-        qx = v[:, 0] + t * de[:, 0]
-        qy = v[:, 1] + t * de[:, 1]
+        de = e - d
         wj = w[j]
-        out[inner, 0] = ca[j, 0] + wj * rx + (1.0 - wj) * qx
-        out[inner, 1] = ca[j, 1] + wj * ry + (1.0 - wj) * qy
+        w1 = 1.0 - wj
+        out[:end, 0] = ca[j, 0] + wj * (c * sx - sn * sy) + w1 * (vx + t * de[j, 0])
+        out[:end, 1] = ca[j, 1] + wj * (sn * sx + c * sy) + w1 * (vy + t * de[j, 1])
     out[ia] = ca  # anchors land exactly
     return out
 
@@ -277,9 +273,45 @@ def stretch_segment(
     if ob_idx is None:
         seg = reported[oa_idx:]
         return seg + (np.asarray(ca, dtype=np.float64) - reported[oa_idx])
-    seg = reported[oa_idx:ob_idx + 1]
-    res = stretch(seg, {0: tuple(ca), len(seg) - 1: tuple(cb)}, chord_ratio=chord_ratio)
-    return res[:-1]
+    return _segment(reported[oa_idx:ob_idx + 1], ca, cb, chord_ratio)
+
+
+def _segment(q: FloatArray, ca: Any, cb: Any, ratio: tuple[float, float]) -> FloatArray:
+    """Points ``q[0 .. len-2]`` of one segment (``q[-1]`` is the next anchor): scalar setup,
+    vectorised over the points; the same arithmetic as :func:`stretch`."""
+    cax, cay = float(ca[0]), float(ca[1])
+    ex, ey = float(cb[0]) - cax, float(cb[1]) - cay
+    oax, oay = float(q[0, 0]), float(q[0, 1])
+    dx, dy = float(q[-1, 0]) - oax, float(q[-1, 1]) - oay
+    dl, el = math.hypot(dx, dy), math.hypot(ex, ey)
+    steps = np.hypot(np.diff(q[:, 0]), np.diff(q[:, 1]))
+    s = np.concatenate([[0.0], np.cumsum(steps[:-1])])
+    length = float(steps.sum())
+    w = float(_weights(np.array([dl]), np.array([length]), ratio)[0])
+    safe = dl >= MIN_CHORD_M
+    ux, uy = (dx / dl, dy / dl) if safe else (0.0, 0.0)
+    k = el / dl if safe else 1.0
+    cos, sin = 1.0, 0.0
+    if safe and el > 0:
+        c, sn = dx * ex + dy * ey, dx * ey - dy * ex
+        nrm = math.hypot(c, sn)
+        if nrm > 0:
+            cos, sin = c / nrm, sn / nrm
+    vx = q[:-1, 0] - oax
+    vy = q[:-1, 1] - oay
+    t = s / length if length > 0 else np.arange(len(q) - 1) / (len(q) - 1)
+    out = np.empty((len(q) - 1, 2))
+    if w > 0:
+        dot = (vx * ux + vy * uy) * (k - 1.0)
+        sx = vx + dot * ux
+        sy = vy + dot * uy
+        out[:, 0] = cax + w * (cos * sx - sin * sy) + (1.0 - w) * (vx + t * (ex - dx))
+        out[:, 1] = cay + w * (sin * sx + cos * sy) + (1.0 - w) * (vy + t * (ey - dy))
+    else:
+        out[:, 0] = cax + vx + t * (ex - dx)
+        out[:, 1] = cay + vy + t * (ey - dy)
+    out[0] = (cax, cay)
+    return out
 
 
 def restretch_around(
@@ -295,8 +327,9 @@ def restretch_around(
 
     ``anchor_idx`` (sorted, starting at 0) and ``anchor_xy`` are the full anchor arrays as
     returned by :func:`anchor_arrays`, already holding the anchor's new position; ``moved`` is
-    the point index of the moved anchor (it must be in ``anchor_idx``).  Only the points between the previous and the next anchor change (all
-    points after ``moved`` when it is the last anchor).  Returns the changed index range
+    the point index of the moved anchor (it must be in ``anchor_idx``).  Only the points
+    between the previous and the next anchor change (all points after ``moved`` when it is
+    the last anchor).  Returns the changed index range
     ``[lo, hi)``.  Same result as :func:`stretch` on the whole path, at the cost of two segments.
 
     Examples

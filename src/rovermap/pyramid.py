@@ -50,7 +50,6 @@ import rasterio.windows
 from rasterio.enums import ColorInterp, Resampling
 from rasterio.transform import from_origin
 from rasterio.vrt import WarpedVRT
-from scipy import ndimage
 from tqdm import tqdm
 
 from .body import SiteFrame
@@ -85,6 +84,10 @@ FORMATS: dict[str, tuple[str, int | None]] = {
     "png": ("png", None),
 }
 """Tile format -> (file extension, default quality)."""
+
+WEBP_EFFORT = 2
+"""libwebp effort (0 fastest .. 6 smallest); libvips' default 4 is ~2x slower for ~5% smaller
+tiles, which for the paper's 7.89-gigapixel map is an hour of CPU."""
 
 _BYTES_PER_PIXEL = {"webp": 0.5, "jpeg": 0.75, "png": 1.0}  # png: per band
 _STRIP_BYTES = 64 * 2**20  # rasterio strip budget (bytes per read)
@@ -303,7 +306,7 @@ def _check_disk(src: Path, where: Path, need: int, free_fn: Callable[[Path], int
             f"{free / 2**30:.2f} GiB is free; nothing was written")
 
 
-# -- temporary folders, interrupts ------------------------------------------------------------------
+# -- temporary folders, interrupts ------------------------------------------------------------
 def _pid_alive(pid: int) -> bool:
     try:
         os.kill(pid, 0)
@@ -360,8 +363,9 @@ class _Guard:
             raise KeyboardInterrupt
 
 
-# -- streaming through GDAL -------------------------------------------------------------------------
-def _strips(width: int, height: int, bytes_per_px: int, step: int = 256) -> Iterator[tuple[int, int]]:
+# -- streaming through GDAL ------------------------------------------------------------
+def _strips(width: int, height: int, bytes_per_px: int,
+            step: int = 256) -> Iterator[tuple[int, int]]:
     rows = max(16, _STRIP_BYTES // max(1, width * bytes_per_px))
     rows = max(step, rows // step * step) if rows >= step else rows
     for r0 in range(0, height, rows):
@@ -456,6 +460,8 @@ def _fill_ring(z: np.ndarray) -> np.ndarray:
     nan = np.isnan(z)
     if not nan.any():
         return z
+    from scipy import ndimage  # lazy: scipy takes a second to import
+
     v = np.where(nan, 0.0, z)
     s = ndimage.uniform_filter(v, 3, mode="nearest")
     c = ndimage.uniform_filter((~nan).astype(np.float64), 3, mode="nearest")
@@ -542,11 +548,48 @@ def _load_tiff(path: Path) -> pyvips.Image:
 
 
 def _finish_bands(im: pyvips.Image, fmt: str) -> pyvips.Image:
-    """JPEG: no alpha (flattened on black); WebP/PNG: always an alpha band (padding clear)."""
+    """JPEG: no alpha (flattened on black).  WebP/PNG keep an alpha band only if the image has
+    one: an opaque image is tiled without alpha (alpha costs WebP ~50% more encoding time) and
+    only its edge tiles get one afterwards (:func:`_clear_padding`)."""
     has_alpha = im.bands in (2, 4)
-    if fmt == "jpeg":
-        return im.flatten(background=[0] * (im.bands - 1)).cast("uchar") if has_alpha else im
-    return im if has_alpha else im.bandjoin(255)
+    if fmt == "jpeg" and has_alpha:
+        return im.flatten(background=[0] * (im.bands - 1)).cast("uchar")
+    return im
+
+
+def _clear_padding(root: Path, width: int, height: int, tile_size: int, zmax: int, fmt: str,
+                   quality: int | None) -> None:
+    """Give the edge tiles of an opaque pyramid an alpha band: 0 past the image edge.
+
+    Only the last tile column and row of each level are re-encoded (a few hundred tiles for
+    the paper's map); PNG is lossless, WebP re-encoded once at the same quality.
+    """
+    ext, q0 = FORMATS[fmt]
+    q = quality if quality is not None else q0
+    opts: dict[str, Any] = {"Q": q, "effort": WEBP_EFFORT} if fmt == "webp" else {}
+    ts = tile_size
+    for z in range(zmax + 1):
+        lw, lh = level_shape(width, height, zmax, z)
+        nx, ny = -(-lw // ts), -(-lh // ts)
+        edge: set[tuple[int, int]] = set()
+        if lw % ts:
+            edge |= {(nx - 1, y) for y in range(ny)}
+        if lh % ts:
+            edge |= {(x, ny - 1) for x in range(nx)}
+        for x, y in edge:
+            f = root / str(z) / str(x) / f"{y}.{ext}"
+            if not f.exists():
+                continue
+            tile = pyvips.Image.new_from_file(str(f), access="sequential")
+            if tile.hasalpha():
+                continue
+            vw, vh = min(ts, lw - x * ts), min(ts, lh - y * ts)
+            alpha = pyvips.Image.black(vw, vh).invert().embed(0, 0, ts, ts)
+            out = tile.bandjoin(alpha.cast("uchar"))
+            data = out.write_to_buffer(f".{ext}", **opts)
+            tmp = f.with_name(f.name + ".tmp")
+            tmp.write_bytes(data)
+            os.replace(tmp, f)
 
 
 def _dzsave(im: pyvips.Image, out: Path, fmt: str, quality: int | None, tile_size: int,
@@ -554,7 +597,10 @@ def _dzsave(im: pyvips.Image, out: Path, fmt: str, quality: int | None, tile_siz
             on_progress: Callable[[float], None] | None) -> None:
     ext, q0 = FORMATS[fmt]
     q = quality if quality is not None else q0
-    suffix = f".{ext}" + (f"[Q={q}]" if q is not None else "")
+    opts = [f"Q={q}"] if q is not None else []
+    if fmt == "webp":
+        opts.append(f"effort={WEBP_EFFORT}")
+    suffix = f".{ext}" + (f"[{','.join(opts)}]" if opts else "")
     bar = tqdm(total=100, unit="%", desc=desc, disable=not progress, leave=False)
     state = {"last": 0}
 
@@ -566,7 +612,7 @@ def _dzsave(im: pyvips.Image, out: Path, fmt: str, quality: int | None, tile_siz
                 state["last"] = pct
             if on_progress is not None:
                 on_progress(pct / 100.0)
-        except BaseException as exc:  # noqa: BLE001 - re-raised after the kill
+        except BaseException as exc:  # re-raised after the kill
             guard.error = exc
         if guard.interrupted or guard.error is not None:
             image.set_kill(True)
@@ -606,7 +652,7 @@ def _remap(gdir: Path, out: Path, ext: str, zmax: int) -> None:
         (out / extra).unlink(missing_ok=True)
 
 
-# -- the builder -------------------------------------------------------------------------------------
+# -- the builder ------------------------------------------------------------
 def build_pyramid(
     src: Path,
     dest: Path,
@@ -653,7 +699,6 @@ def build_pyramid(
     if quality is not None and not (1 <= quality <= 100):
         raise InputError(f"quality must be 1..100, not {quality}")
     tile_size = int(tile_size)
-    ext = FORMATS[fmt][0]
     with contextlib.ExitStack() as stack:
         ds = stack.enter_context(open_raster(src))
         plan = _plan(ds, src, site, pixel_size, origin, stack)
@@ -742,6 +787,7 @@ def _build_into(src: Path, tmp: Path, plan: _Plan, tile_size: int, fmt: str,
         else:
             im, extra = got
     im = _finish_bands(im, fmt)
+    im_bands = im.bands
     zmax = max_zoom_for(plan.width, plan.height, tile_size)
     with _Guard() as guard:
         _dzsave(im, tmp / "_google", fmt, quality, tile_size, guard, f"tiling {src.name}",
@@ -751,6 +797,8 @@ def _build_into(src: Path, tmp: Path, plan: _Plan, tile_size: int, fmt: str,
         (tmp / f).unlink(missing_ok=True)
     ext = FORMATS[fmt][0]
     _remap(tmp / "_google", tmp, ext, zmax)
+    if fmt != "jpeg" and im_bands in (1, 3):
+        _clear_padding(tmp, plan.width, plan.height, tile_size, zmax, fmt, quality)
     if fmt == "jpeg":
         bands = 3 if len(plan.colour) >= 3 or (kind == "dem" and dem_style == "colour") else 1
     elif fmt == "webp":
@@ -768,7 +816,7 @@ def _build_into(src: Path, tmp: Path, plan: _Plan, tile_size: int, fmt: str,
     return info | extra
 
 
-# -- project layers ----------------------------------------------------------------------------------
+# -- project layers ------------------------------------------------------------
 def _default_name(path: Path) -> str:
     return path.stem if path.suffix else path.name
 

@@ -235,7 +235,7 @@ def _read_pixel(ds: Any, row: int, col: int) -> list[float] | None:
     with quiet_gdal():
         vals = ds.read(window=win, masked=True)[:, 0, 0]
         mask = ds.dataset_mask(window=win)[0, 0]
-    if mask == 0 or np.ma.is_masked(vals) and np.ma.getmaskarray(vals).all():
+    if mask == 0 or (np.ma.is_masked(vals) and np.ma.getmaskarray(vals).all()):
         return None
     out = [float(v) for v in np.ma.filled(vals.astype(np.float64), np.nan)]
     if all(math.isnan(v) for v in out):

@@ -12,7 +12,6 @@ import contextlib
 import importlib.util
 import json
 import os
-import shutil
 import socket
 import subprocess
 import sys
@@ -144,12 +143,14 @@ class MapPage:
         return self.page.evaluate(f"([arg]) => {{ const rm = window.rovermap; return ({expr}); }}",
                                   [arg])
 
-    def settle(self, ms: int = 60) -> None:
-        """Wait for pending animations and one rendered frame."""
-        self.page.wait_for_function("() => !window.rovermap.view.getAnimating()")
-        self.page.evaluate("() => new Promise(r => { window.rovermap.map.once('rendercomplete',"
-                           " r); window.rovermap.map.render(); setTimeout(r, 2000); })")
-        self.page.wait_for_timeout(ms)
+    def settle(self, ms: int = 0) -> None:
+        """Wait for animations, loads and the next rendered frames."""
+        self.page.wait_for_function(
+            "() => !window.rovermap.view.getAnimating() && !window.rovermap.loading.busy")
+        self.page.evaluate("() => { window.rovermap.map.renderSync(); return new Promise(r => "
+                           "requestAnimationFrame(() => requestAnimationFrame(r))); }")
+        if ms:
+            self.page.wait_for_timeout(ms)
 
     def set_view(self, center: list[float], percent: float) -> None:
         self.js("(rm.view.setCenter(arg[0]), rm.view.setResolution(rm.fullResolution * 100 / "
@@ -177,31 +178,50 @@ class MapPage:
         return p
 
 
-@pytest.fixture
-def map_page(browser: Any, server: str) -> Iterator[MapPage]:
+@pytest.fixture(scope="session")
+def context(browser: Any) -> Iterator[Any]:
+    """One browser context for the session (its HTTP cache makes later pages load faster)."""
     ctx = browser.new_context(viewport=VIEWPORT, accept_downloads=True)
-    page = ctx.new_page()
-    mp = MapPage(page, server).open()
+    yield ctx
+    ctx.close()
+
+
+@pytest.fixture(scope="session")
+def shared_page(context: Any, server: str) -> MapPage:
+    """One map page reused by the tests (loading ~200 ES modules takes a few seconds)."""
+    return MapPage(context.new_page(), server).open()
+
+
+@pytest.fixture
+def map_page(shared_page: MapPage) -> Iterator[MapPage]:
+    """The shared map page, reset: no tool, nothing selected, the whole site in view."""
+    mp = shared_page
+    mp.errors.clear()
+    mp.page.keyboard.press("Escape")
+    mp.js("(rm.toolbar.activate(null), rm.select(-1), rm.messages.clear(), "
+          "rm.view.cancelAnimations(), rm.view.fit(rm.extent), true)")
+    mp.settle()
     yield mp
     errors = list(mp.errors)
-    ctx.close()
     assert not errors, f"page errors: {errors}"
 
 
 @pytest.fixture
-def new_map_page(browser: Any, server: str) -> Iterator[Any]:
-    """A factory of further pages (for the shared-editing tests)."""
-    ctxs: list[Any] = []
+def new_map_page(context: Any, server: str) -> Iterator[Any]:
+    """A factory of further pages (shared editing, reload)."""
+    pages: list[MapPage] = []
 
     def make() -> MapPage:
-        ctx = browser.new_context(viewport=VIEWPORT)
-        ctxs.append(ctx)
-        return MapPage(ctx.new_page(), server).open()
+        mp = MapPage(context.new_page(), server).open()
+        pages.append(mp)
+        return mp
 
     yield make
-    for c in ctxs:
+    for mp in pages:
         with contextlib.suppress(Exception):
-            c.close()
+            mp.page.close()
+    errors = [e for mp in pages for e in mp.errors]
+    assert not errors, f"page errors: {errors}"
 
 
 @pytest.fixture
@@ -211,9 +231,3 @@ def api(server: str) -> Any:
 
     with httpx.Client(base_url=server, timeout=10) as c:
         yield c
-
-
-def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
-    readme = SCREENSHOTS / "map.png"
-    if exitstatus == 0 and readme.exists():
-        shutil.copyfile(readme, REPO / "docs" / "screenshot.png")

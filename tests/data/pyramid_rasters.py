@@ -1,16 +1,18 @@
 """Synthetic rasters for the pyramid / raster / basemap CLI tests (written on demand).
 
-Load with ``load_helpers()`` from a test module (tests use ``--import-mode=importlib``)::
+Test modules load this file by path (pytest runs with ``--import-mode=importlib``)::
 
-    rasters = importlib.import_module(...)  # see tests/test_pyramid.py
+    spec = importlib.util.spec_from_file_location("pyramid_rasters", <this file>)
 """
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
 import rasterio
+import rasterio.errors
 from rasterio.transform import from_origin
 
 from rovermap.body import MARS, equirectangular_crs
@@ -60,8 +62,10 @@ def write_geotiff(path: Path, data: np.ndarray, *, res: float = 0.25, e0: float 
         profile["nodata"] = nodata
     if data.shape[0] == 3 and data.dtype == np.uint8:
         profile["photometric"] = "RGB"
-    with rasterio.open(path, "w", **profile) as dst:
-        dst.write(data)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", rasterio.errors.NotGeoreferencedWarning)
+        with rasterio.open(path, "w", **profile) as dst:
+            dst.write(data)
     return path
 
 
@@ -86,11 +90,7 @@ def write_pds3(img: Path, data: np.ndarray, *, res: float = 0.25, detached: bool
     band = data[0]
     lines, samples = band.shape
     bits = band.dtype.itemsize * 8
-    stype = "UNSIGNED_INTEGER" if band.dtype.kind == "u" else "MSB_INTEGER"
-    if bits == 8:
-        stype = "MSB_UNSIGNED_INTEGER"
-    elif band.dtype.kind == "u":
-        stype = "MSB_UNSIGNED_INTEGER"
+    stype = "MSB_UNSIGNED_INTEGER" if bits == 8 or band.dtype.kind == "u" else "MSB_INTEGER"
     raw = band.astype(band.dtype.newbyteorder(">")).tobytes()
     # sample/line projection offsets: the pixel (line, sample) of the projection origin
     # (lat 0 / lon_c), with x = (sample - SAMPLE_OFFSET) * scale and y = -(line - LINE_OFFSET)

@@ -86,7 +86,7 @@ def test_path_independence_per_event(p: np.ndarray, a_off: tuple, drags: list) -
     prev = b_orig.copy()
     final = None
     for dx, dy in drags:
-        cur = b_orig + (dx, dy)
+        cur = b_orig + np.array([dx, dy])
         if np.hypot(*cur) < 1e-3:
             continue
         v = pts - ca

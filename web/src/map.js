@@ -10,6 +10,7 @@ import Projection from 'ol/proj/Projection.js';
 import { addProjection } from 'ol/proj.js';
 import { defaults as defaultInteractions } from 'ol/interaction/defaults.js';
 import DragZoom from 'ol/interaction/DragZoom.js';
+import DragPan from 'ol/interaction/DragPan.js';
 
 /** How far the view may zoom in, as a multiple of the basemap's full resolution (6400 %). */
 export const MAX_ZOOM_FACTOR = 64;
@@ -55,20 +56,21 @@ export function createMap({ target, extent, fullResolution }) {
     center: [(extent[0] + extent[2]) / 2, (extent[1] + extent[3]) / 2],
     resolution: fullResolution,
     minResolution: fullResolution / MAX_ZOOM_FACTOR,
-    maxResolution: Math.max(span / 64, fullResolution * 4),
+    maxResolution: Math.max(span / 64, fullResolution * 16),
     constrainResolution: false,
     smoothResolutionConstraint: false,
     showFullExtent: true,
-    extent: [
-      extent[0] - span / 2, extent[1] - span / 2, extent[2] + span / 2, extent[3] + span / 2,
-    ],
+    // the centre may leave the site by two site widths, no further
+    extent: [extent[0] - 2 * span, extent[1] - 2 * span, extent[2] + 2 * span, extent[3] + 2 * span],
   });
   const dragZoom = new DragZoom({ condition: rightButton, duration: 150, className: 'rm-dragzoom' });
   const map = new Map({
     target,
     view,
     controls: [],
-    interactions: defaultInteractions({ shiftDragZoom: false }).extend([dragZoom]),
+    // no kinetic panning: the view stops where the pointer lets go (cm-level work)
+    interactions: defaultInteractions({ shiftDragZoom: false, dragPan: false })
+      .extend([new DragPan(), dragZoom]),
   });
   // The right button draws the zoom rectangle: no context menu over the map.
   map.getViewport().addEventListener('contextmenu', (e) => e.preventDefault());

@@ -191,46 +191,46 @@ def _interp_matrix(u: FloatArray, n: int) -> tuple[FloatArray, np.ndarray]:
 class _Channels:
     """Smooth channels sampled on the canonical lattice: height, albedo, warp, trough."""
 
-    coarse: FloatArray  # (4, Nb, Nb) B-spline coefficients of the coarse bands
+    coarse: FloatArray  # (Nb, Nb, 4) B-spline coefficients of the coarse bands
     coarse_x0: float
     coarse_dx: float
-    medium: FloatArray  # (2, Pm, Pm) 0.25 m lattice: height, albedo
+    medium: FloatArray  # (Pm, Pm, 2) 0.25 m lattice: height, albedo
     fine: FloatArray  # (2, Pf, Pf) 2 cm lattice: height, albedo
 
     def lattice(self, i0: int, i1: int, j0: int, j1: int) -> FloatArray:
-        """Channel values (4, j1-j0+1, i1-i0+1) at lattice nodes x = i s, y = j s."""
+        """Channel values (j1-j0+1, i1-i0+1, 4) at lattice nodes x = i s, y = j s."""
         xs = np.arange(i0, i1 + 1) * LATTICE_M
         ys = np.arange(j0, j1 + 1) * LATTICE_M
-        nb = self.coarse.shape[1]
+        nb = self.coarse.shape[0]
         wx, cx = _interp_matrix((xs - self.coarse_x0) / self.coarse_dx, nb)
         wy, cy = _interp_matrix((ys - self.coarse_x0) / self.coarse_dx, nb)
-        out = np.empty((4, ys.size, xs.size))
+        sub = self.coarse[np.ix_(cy, cx)]
+        out = np.empty((ys.size, xs.size, 4))
         for c in range(4):
-            sub = self.coarse[c][np.ix_(cy, cx)]
-            out[c] = wy @ sub @ wx.T
-        pm = self.medium.shape[1]
+            out[:, :, c] = wy @ sub[:, :, c] @ wx.T
+        pm = self.medium.shape[0]
         mi = np.arange(i0, i1 + 1) % pm
         mj = np.arange(j0, j1 + 1) % pm
-        out[:2] += self.medium[:, mj][:, :, mi]
+        out[:, :, :2] += self.medium[np.ix_(mj, mi)]
         return out
 
     def nodes(self, i: np.ndarray, j: np.ndarray) -> FloatArray:
-        """Channel values (4, n) at scattered lattice nodes (i, j)."""
-        nb = self.coarse.shape[1]
+        """Channel values (n, 4) at scattered lattice nodes (i, j)."""
+        nb = self.coarse.shape[0]
+        flat = self.coarse.reshape(nb * nb, 4)
         u = (i * LATTICE_M - self.coarse_x0) / self.coarse_dx
         v = (j * LATTICE_M - self.coarse_x0) / self.coarse_dx
         iu = np.floor(u).astype(np.int64)
         iv = np.floor(v).astype(np.int64)
         wu = _bspline_weights(u - iu)
         wv = _bspline_weights(v - iv)
-        out = np.zeros((4, i.size))
+        out = np.zeros((i.size, 4))
         for a in range(4):
-            rows = (iv - 1 + a) % nb
+            rows = ((iv - 1 + a) % nb) * nb
             for b in range(4):
-                cols = (iu - 1 + b) % nb
-                out += (wv[a] * wu[b]) * self.coarse[:, rows, cols]
-        pm = self.medium.shape[1]
-        out[:2] += self.medium[:, j % pm, i % pm]
+                out += (wv[a] * wu[b])[:, None] * flat[rows + (iu - 1 + b) % nb]
+        pm = self.medium.shape[0]
+        out[:, :2] += self.medium.reshape(pm * pm, 2)[(j % pm) * pm + i % pm]
         return out
 
 
@@ -346,14 +346,12 @@ class Terrain:
         mid = fractal_band(rng, nb, dx, max(lam_c, 15.0), max(lam_c * 2, 150.0), 1.0)
         albedo = fractal_band(rng, nb, dx, lam_c, min(period, 400.0), 1.0, hurst=0.3)
         warp = fractal_band(rng, nb, dx, max(lam_c, 12.0), min(period, 200.0), 1.0, hurst=0.5)
-        coarse = np.stack([height, albedo, warp, mid])
-        for c in range(4):
-            coarse[c] = _spline_prefilter(coarse[c])
+        coarse = np.stack([_spline_prefilter(c) for c in (height, albedo, warp, mid)], axis=-1)
         pm = 1024
         medium = np.stack([
             fractal_band(rng, pm, LATTICE_M, 0.5, lam_c, band_rms(0.5, lam_c)),
             fractal_band(rng, pm, LATTICE_M, 0.5, lam_c, 1.0, hurst=0.3),
-        ])
+        ], axis=-1)
         pf = 512
         fine = np.stack([
             fractal_band(rng, pf, FINE_M, 0.06, 0.5, band_rms(0.06, 0.5)),
@@ -571,23 +569,19 @@ class Terrain:
         fv = v - iv
         i0, i1, j0, j1 = int(iu.min()), int(iu.max()) + 1, int(iv.min()), int(iv.max()) + 1
         nbox = (i1 - i0 + 1) * (j1 - j0 + 1)
-        out = np.empty((4, x.size))
         if nbox <= max(2 * x.size, 4096):
-            lat = np.ascontiguousarray(self._ch.lattice(i0, i1, j0, j1).reshape(4, -1).T)
+            lat = self._ch.lattice(i0, i1, j0, j1).reshape(-1, 4)
             w = i1 - i0 + 1
             base = (iv - j0) * w + (iu - i0)
             a00, a10 = lat[base], lat[base + 1]
             a01, a11 = lat[base + w], lat[base + w + 1]
-            fu2, fv2 = fu[:, None], fv[:, None]
-            out[:] = ((a00 + (a10 - a00) * fu2) * (1 - fv2)
-                      + (a01 + (a11 - a01) * fu2) * fv2).T
         else:
-            n00 = self._ch.nodes(iu, iv)
-            n10 = self._ch.nodes(iu + 1, iv)
-            n01 = self._ch.nodes(iu, iv + 1)
-            n11 = self._ch.nodes(iu + 1, iv + 1)
-            out[:] = (n00 + (n10 - n00) * fu) * (1 - fv) + (n01 + (n11 - n01) * fu) * fv
-        return out
+            n = x.size
+            q = self._ch.nodes(np.concatenate([iu, iu + 1, iu, iu + 1]),
+                               np.concatenate([iv, iv, iv + 1, iv + 1]))
+            a00, a10, a01, a11 = q[:n], q[n:2 * n], q[2 * n:3 * n], q[3 * n:]
+        fu2, fv2 = fu[:, None], fv[:, None]
+        return ((a00 + (a10 - a00) * fu2) * (1 - fv2) + (a01 + (a11 - a01) * fu2) * fv2).T
 
     def _fine(self, x: FloatArray, y: FloatArray) -> FloatArray:
         """Fine roughness channels (height, albedo): bilinear on the rotated 2 cm lattice."""

@@ -55,11 +55,12 @@ __all__ = [
     "CLOUD_SUFFIXES",
     "PointCloud",
     "XyzLabel",
+    "matching_image",
     "read_cloud",
+    "read_las",
     "read_npz",
     "read_pds_xyz",
     "read_ply",
-    "read_las",
     "xyz_label",
 ]
 
@@ -307,7 +308,7 @@ def _load_image(p: Path, data: Any, notes: list[str]) -> npt.NDArray[Any]:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
-            img = data["IMAGE"] if "IMAGE" in data.keys() else None
+            img = data["IMAGE"] if "IMAGE" in data.keys() else None  # noqa: SIM118
         except Exception as exc:
             raise InputError(f"{p}: cannot load the IMAGE object: {exc}") from exc
     if img is None:

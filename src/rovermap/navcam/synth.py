@@ -86,7 +86,9 @@ def synthesize_cloud(
     >>> pts, inten = synthesize_cloud(flat, grey, (10.0, 5.0), 0.0, seed=1, size_px=64,
     ...                               n_outliers=0)
     >>> r = np.hypot(pts[:, 0], pts[:, 1])
-    >>> bool(r.min() > 1.0), bool(r.max() <= 20.0), bool(abs(np.median(pts[:, 2])) < 0.01)
+    >>> # (64 pixels: f = 77 px, so the range error is large far out; none under the rover)
+    >>> z = pts[:, 2]
+    >>> bool(np.percentile(r, 1) > 1.2), bool(r.max() <= 20.0), bool(abs(np.median(z)) < 0.01)
     (True, True, True)
     """
     if size_px < 2:

@@ -36,7 +36,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import numpy.typing as npt
-from scipy import ndimage
 
 from .index import Bounds
 
@@ -61,8 +60,37 @@ def binarize(rgba: np.ndarray) -> BoolArray:
     return np.ones(a.shape[:2], dtype=bool)
 
 
-def _erosion_structure(erosion: int) -> BoolArray:
-    return np.ones((erosion, erosion), dtype=bool)
+def has_block(new: BoolArray, k: int, edges: tuple[bool, bool, bool, bool] = (True,) * 4
+              ) -> bool:
+    """Whether ``new`` contains a full ``k x k`` block of set pixels, pixels just beyond the
+    array edges flagged in ``edges`` (top, bottom, left, right) counting as set: the same as
+    ``scipy.ndimage.binary_erosion(new, np.ones((k, k)), border_value=1).any()`` when all four
+    edges are flagged (``k // 2`` pixels before and ``k - 1 - k // 2`` after each axis may lie
+    beyond it), computed with ``2 (k - 1)`` shifted ANDs.
+
+    Examples
+    --------
+    >>> a = np.zeros((5, 5), bool); a[1:4, 1:4] = True
+    >>> b = a[1:4, 1:3]                        # 3 x 2, at the edges
+    >>> has_block(a, 3), has_block(a, 4), has_block(b, 3), has_block(b, 3, (1, 1, 0, 0))
+    (True, False, True, False)
+    """
+    if k <= 1:
+        return bool(new.any())
+    before, after = k // 2, k - 1 - k // 2
+    top, bottom, left, right = edges
+    a = np.pad(new, ((before if top else 0, after if bottom else 0),
+                     (before if left else 0, after if right else 0)), constant_values=True)
+    h, w = a.shape
+    if h < k or w < k:
+        return False
+    r = a[:, : w - k + 1].copy()
+    for i in range(1, k):
+        r &= a[:, i: w - k + 1 + i]
+    c = r[: h - k + 1].copy()
+    for i in range(1, k):
+        c &= r[i: h - k + 1 + i]
+    return bool(c.any())
 
 
 def adds_coverage(mask: BoolArray, covered: BoolArray, erosion: int = 3) -> bool:
@@ -70,8 +98,8 @@ def adds_coverage(mask: BoolArray, covered: BoolArray, erosion: int = 3) -> bool
 
     True iff ``E_k(M and not C)`` is non-empty, where ``E_k`` is binary erosion by a ``k x k``
     square (``k = erosion``; ``k <= 1``: no erosion), i.e. iff the new pixels contain a full
-    ``k x k`` block.  Pixels beyond the array edge count as new (the area may continue into the
-    neighbouring map tile, so it is not a speck).
+    ``k x k`` block (:func:`has_block`).  Pixels beyond the array edge count as new (the area
+    may continue into the neighbouring map tile, so it is not a speck).
 
     Examples
     --------
@@ -84,9 +112,7 @@ def adds_coverage(mask: BoolArray, covered: BoolArray, erosion: int = 3) -> bool
     (False, True)
     """
     new = np.asarray(mask, dtype=bool) & ~np.asarray(covered, dtype=bool)
-    if erosion <= 1 or not new.any():
-        return bool(new.any())
-    return bool(ndimage.binary_erosion(new, _erosion_structure(erosion), border_value=1).any())
+    return has_block(new, erosion)
 
 
 @dataclass(frozen=True)
@@ -155,7 +181,8 @@ class Window:
         """The cells of ``a`` (the tile's array, any resolution) under the window's pixels."""
         if self.identity and a.shape[0] == self.rows.size:
             return a
-        return a[self.rows[:, None], self.cols[None, :]]
+        # Two 1-D takes are several times faster than one 2-D fancy index.
+        return np.take(np.take(a, self.rows, axis=0), self.cols, axis=1)
 
     @property
     def identity(self) -> bool:
@@ -205,7 +232,6 @@ class CoverageCuller:
         self.covered: BoolArray = np.zeros(shape, dtype=bool)
         self._n_covered = 0
         self._size = shape[0] * shape[1]
-        self._structure = _erosion_structure(max(1, self.erosion))
 
     @property
     def is_done(self) -> bool:
@@ -227,15 +253,11 @@ class CoverageCuller:
         if not new.any():
             return False
         if self.erosion > 1:
-            # Erode only around the window: outside it ``new`` is empty, and with a margin of
-            # k pixels the result inside equals eroding the whole map tile (border = new).
-            k = self.erosion
-            r0, c0 = sl[0].start, sl[1].start
-            pr0, pc0 = min(k, r0), min(k, c0)
-            pr1 = min(k, self.shape[0] - sl[0].stop)
-            pc1 = min(k, self.shape[1] - sl[1].stop)
-            padded = np.pad(new, ((pr0, pr1), (pc0, pc1)))
-            if not ndimage.binary_erosion(padded, self._structure, border_value=1).any():
+            # Only the window can hold new pixels; beyond it lie unset map pixels, except past
+            # the map tile's own edges, which count as set (see adds_coverage).
+            edges = (sl[0].start == 0, sl[0].stop == self.shape[0],
+                     sl[1].start == 0, sl[1].stop == self.shape[1])
+            if not has_block(new, self.erosion, edges):
                 return False
         add = w.sample(tile_mask if sure is None else sure) & ~cov
         self._n_covered += int(np.count_nonzero(add))

@@ -12,6 +12,8 @@ and a client draws exactly those.
 from __future__ import annotations
 
 import json
+import math
+import os
 import threading
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -116,17 +118,22 @@ def plan_tile(index: MosaicIndex, masks: MaskSource, map_tile_bounds: Bounds,
 PositionsLike = Mapping[int, Sequence[float]] | np.ndarray | Sequence[Sequence[float]]
 
 
-def _position(positions: PositionsLike | None, point: int) -> tuple[float, float] | None:
-    if positions is None:
-        return None
+def _raw_positions(positions: PositionsLike, points: Sequence[int]) -> tuple[Any, ...]:
+    """The positions of ``points`` as given (None where missing), cheap to compare."""
     if isinstance(positions, Mapping):
-        p = positions.get(point)
-    else:
-        p = positions[point] if 0 <= point < len(positions) else None
+        get = positions.get
+        return tuple(get(p) for p in points)
+    a = np.asarray(positions, dtype=np.float64).reshape(-1, 2)
+    ok = [0 <= p < len(a) for p in points]
+    rows = a[[p if k else 0 for p, k in zip(points, ok, strict=True)]].tolist()
+    return tuple(r if k else None for r, k in zip(rows, ok, strict=True))
+
+
+def _position(p: Any) -> tuple[float, float] | None:
     if p is None:
         return None
     x, y = float(p[0]), float(p[1])
-    return (x, y) if np.isfinite(x) and np.isfinite(y) else None
+    return (x, y) if math.isfinite(x) and math.isfinite(y) else None
 
 
 class Overlay:
@@ -202,18 +209,17 @@ class Overlay:
             if positions is None:
                 trav = project.traverse()
                 positions = trav.xy if trav is not None else {}
-            placed = []
-            for r in self._rows:
-                pos = _position(positions, int(r["point"]))
-                if pos is None:
-                    continue
-                placed.append(PlacedMosaic(
-                    int(r["point"]), str(r["layer_id"]), r["info"], int(r["draw_order"]), pos,
-                    project.tiles_dir / str(r["layer_id"])))
-            key = (version, tuple((m.point, m.position) for m in placed))
-            if key != self._key:
-                self.update(placed)
-                self._key = key
+            points = [int(r["point"]) for r in self._rows]
+            key = (version, _raw_positions(positions, points))
+            if key == self._key:
+                return
+            placed = [
+                PlacedMosaic(p, str(r["layer_id"]), r["info"], int(r["draw_order"]), pos,
+                             Path(project.tiles_dir) / str(r["layer_id"]))
+                for p, r, pos in zip(points, self._rows, map(_position, key[1]), strict=True)
+                if pos is not None]
+            self.update(placed)
+            self._key = key
 
     _rows: list[dict[str, Any]] | None = None
 
@@ -225,8 +231,7 @@ _SERVICES_LOCK = threading.Lock()
 def overlay_service(project: Any, **settings: Any) -> Overlay:
     """The :class:`Overlay` of a project (one per tiles folder and settings, kept for the
     process so that masks and plans stay cached across requests)."""
-    key = (str(Path(project.tiles_dir).resolve()), json.dumps(settings, sort_keys=True,
-                                                              default=str))
+    key = (os.path.abspath(project.tiles_dir), json.dumps(settings, sort_keys=True, default=str))
     with _SERVICES_LOCK:
         ov = _SERVICES.get(key)
         if ov is None:

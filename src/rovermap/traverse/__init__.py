@@ -43,7 +43,7 @@ EXTENSIONS = {
 }
 
 __all__ = ["FORMATS", "UpdatePlan", "detect_format", "plan_update", "read_traverse",
-           "read_traverse_with_site"]
+           "read_traverse_with_site", "take_rows"]
 
 
 def detect_format(path: str | os.PathLike[str]) -> str:
@@ -130,10 +130,13 @@ def read_traverse(
 class UpdatePlan:
     """What ``rovermap traverse update`` will do: which rows of the new file to append."""
 
-    def __init__(self, new_rows: np.ndarray, matched: int, changed: int) -> None:
-        self.new_rows = new_rows
-        self.matched = matched
-        self.changed = changed
+    def __init__(self, new_rows: np.ndarray, matched_new: np.ndarray,
+                 matched_old: np.ndarray, changed: int) -> None:
+        self.new_rows = new_rows        #: rows of the new file to append, in order
+        self.matched_new = matched_new  #: rows of the new file that are already stored ...
+        self.matched_old = matched_old  #: ... and the stored rows they match
+        self.matched = int(matched_new.size)
+        self.changed = changed          #: matched rows whose position moved by over 1 cm
 
     def __repr__(self) -> str:
         return (f"UpdatePlan(append={self.new_rows.size}, matched={self.matched}, "
@@ -201,7 +204,7 @@ def plan_update(existing: Traverse, new: Traverse, *, path: str | os.PathLike[st
     if matched.size:
         dd = np.hypot(*(new.xy[matched] - existing.xy[idx[matched]]).T)
         changed = int((dd > 0.01).sum())
-    return UpdatePlan(fresh, int(matched.size), changed)
+    return UpdatePlan(fresh, matched, idx[matched], changed)
 
 
 def _label(t: Traverse, i: int) -> str:

@@ -2,7 +2,7 @@
 CORRECTED_X/Y``), as CSV or as the attribute table of a shapefile/GeoPackage.
 
 What the published Spirit table holds (``../shared/realdata/traverse/mer2_spirit``, 8,804 rows;
-measured with this module, numbers in ``tests/traverse/test_mer.py``):
+measured with this module, checked in ``tests/traverse/test_real.py``):
 
 * ``CORRECTED_X/Y`` are equirectangular metres on the Mars 2000 sphere with central meridian
   175.5 E and standard parallel 0: ``sites.csv`` lat/lon reproduce them to 3e-9 m with
@@ -26,13 +26,14 @@ measured with this module, numbers in ``tests/traverse/test_mer.py``):
 
 from __future__ import annotations
 
+import itertools
 import math
 from typing import Any
 
 import numpy as np
 import pyproj
 
-from ..body import SiteFrame, equirectangular_crs
+from ..body import MARS, SiteFrame, equirectangular_crs
 from ..errors import InputError
 from ..models import Traverse
 from ..types import FloatArray
@@ -107,7 +108,7 @@ def chain_sites(raw: FloatArray, site: np.ndarray) -> tuple[FloatArray, bool]:
         return raw.copy(), False
     g = raw.copy()
     bounds = np.concatenate([starts, [len(raw)]])
-    for s, e in zip(bounds[:-1], bounds[1:], strict=True):
+    for s, e in itertools.pairwise(bounds):
         g[s:e] = g[s - 1] + (raw[s:e] - raw[s])
     return g, True
 
@@ -141,7 +142,6 @@ def build_mer(
     # rows in (SITE, DRIVE, START_SOL) order (the shapefile export is not); stable for ties
     solkey = np.where(np.isfinite(sol), sol, -1)
     order = np.lexsort((np.arange(len(t)), solkey, drive, site_no))
-    where = [t.where[i] for i in order]
     site_no, drive, sol, end_sol = site_no[order], drive[order], sol[order], end_sol[order]
     rx, ry, rz, cx, cy = rx[order], ry[order], rz[order], cx[order], cy[order]
     if lon is not None and lat is not None:
@@ -166,8 +166,6 @@ def build_mer(
                 f"--convention {alt} ({other:.2f}); pass --convention {alt}")
 
     # the CRS of CORRECTED_X/Y
-    radius = (site.body if site else None) or None
-    from ..body import MARS
     body = site.body if site else MARS
     radius = body.radius_m
     cor_crs: pyproj.CRS | None = _crs(crs, path)
@@ -220,7 +218,6 @@ def build_mer(
              {"end_sol": None if not np.isfinite(es) else int(es),
               "raw": [float(a), float(b), None if not np.isfinite(z) else float(z)]}
              for i, (es, a, b, z) in enumerate(zip(end_sol, east, north, up, strict=True))]
-    del where
     trav = Traverse.from_xy(
         xy, sol=np.where(np.isfinite(sol), sol, -1).astype(np.int64), site=site_no,
         drive=drive, z=up, corrected_xy=corrected, props=props,

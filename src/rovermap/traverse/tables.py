@@ -210,8 +210,7 @@ def new_site(lon: float, lat: float, path: Path, **kw: Any) -> SiteFrame:
     """The site created for an empty project: centred on the traverse's first point."""
     if not (math.isfinite(lon) and math.isfinite(lat) and -90 <= lat <= 90):
         raise InputError(f"{path}: first point ({lon}, {lat}) is not a valid lon/lat")
-    return SiteFrame.from_reference(lat=lat, lon=((lon + 180.0) % 360.0) - 180.0
-                                    if lon > 180 else lon, **kw)
+    return SiteFrame.from_reference(lat=lat, lon=lon, **kw)
 
 
 def build_traverse(
@@ -296,7 +295,8 @@ def build_traverse(
     pairs = t.ints("pairs", 0) if cp else None
     for k in ("sol", "site", "drive", "end_sol"):
         col(k)
-    props = [{c: _jsonable(t.cols[c][i]) for c in t.cols if c not in used}
+    keep = [c for c in t.cols if c not in used]
+    props = [{c: v for c in keep if (v := _jsonable(t.cols[c][i])) is not None}
              for i in range(len(t))]
     trav = Traverse.from_xy(
         np.column_stack([x, y]), sol=t.ints("sol", -1), site=t.ints("site", -1),

@@ -23,6 +23,10 @@ from .tables import Table, norm
 
 MER_REQUIRED = ("site", "drive", "rawx", "rawy", "correctedx", "correctedy")
 
+#: Fields GDAL's LIBKML driver adds to every placemark (kept out of the traverse's props).
+KML_STANDARD = {"id", "timestamp", "begin", "end", "altitudeMode", "tessellate", "extrude",
+                "visibility", "drawOrder", "icon"}
+
 DRIVERS = {"geojson": "GeoJSON", "kml": "KML", "shp": "ESRI Shapefile", "gpkg": "GPKG"}
 
 
@@ -35,6 +39,9 @@ def read_vector(path: Path, fmt: str) -> Table:
     except Exception as exc:  # pyogrio raises DataSourceError, DataLayerError, ...
         raise InputError(f"{path}: cannot read as {fmt}: {exc}") from None
     names = [str(f) for f in meta["fields"]]
+    keep = [j for j, f in enumerate(names) if not (fmt == "kml" and f in KML_STANDARD)]
+    names = [names[j] for j in keep]
+    values = [values[j] for j in keep]
     n = 0 if wkb is None else len(wkb)
     if n == 0:
         raise InputError(f"{path}: no features")

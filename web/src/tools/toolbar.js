@@ -22,10 +22,14 @@ export class Toolbar {
     /** @type {Map<string, {tool: import('./tool.js').ClickTool, button: HTMLButtonElement}>} */
     this.tools = new Map();
     const view = map.getView();
+    /** @type {number | undefined} Where the running zoom animation ends. */
+    let target;
     const zoomBy = (/** @type {number} */ f) => {
-      const r = view.getResolution();
+      const r = view.getAnimating() && target ? target : view.getResolution();
       if (r) {
-        view.animate({ resolution: view.getConstrainedResolution(r / f), duration: 150 });
+        view.cancelAnimations();
+        target = view.getConstrainedResolution(r / f);
+        view.animate({ resolution: target, duration: 150 });
       }
     };
     this.addButton('zoom-in', '+', 'Zoom in', () => zoomBy(ZOOM_STEP));

@@ -1,0 +1,493 @@
+"""Build the demo site into a project folder: basemap, DEM, places, traverse, Navcam mosaics.
+
+Everything derives from ``(size, seed, long, dense)``, stored in the project meta ``demo``;
+:func:`build_demo` does nothing when the folder already holds that build.  Files::
+
+    DATA/demo/basemap.tif       the synthetic HiRISE image: uint8, 0.25 m, tiled + deflate
+    DATA/demo/dem.tif           the ground-truth orbital DEM: float32, 1 m
+    DATA/demo/truth.npz         true_xy, reported_xy, navcam_idx (+ headings, slips, ...)
+    DATA/demo/navcam_plan.json  each Navcam location's mosaic azimuth range
+    DATA/demo/clouds/<P>.npz    synthetic Navcam point clouds (when rovermap.navcam exists)
+
+The basemap is the hillshaded terrain times its albedo (sun from the west-north-west at 40
+degrees elevation, as in a HiRISE afternoon image; paper section I) plus mild noise, written
+in 1024-pixel windows so a gigapixel basemap never sits in memory.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import rasterio
+from rasterio.crs import CRS
+from rasterio.transform import from_origin
+from rasterio.windows import Window
+from scipy import ndimage
+from tqdm import tqdm
+
+from ..body import SiteFrame
+from ..errors import DiskSpaceError, InputError, NotFoundError
+from ..models import Place, Traverse
+from ..project import Project
+from ..types import FloatArray
+from .terrain import Terrain, hash_uniform
+from .traverse import DemoTraverse, generate_traverse
+
+DEMO_LAT, DEMO_LON = -1.9462, 354.4734
+"""Meridiani Planum, near Opportunity's landing site."""
+SITE_NAME = "Demo site"
+PIXEL_M = 0.25
+DEM_M = 1.0
+SUN_AZIMUTH = 292.5  # degrees clockwise from north: the sun in the west-north-west
+SUN_ELEVATION = 40.0
+BLOCK = 1024
+MIN_SIZE, MAX_SIZE = 256, 1 << 18
+BUILD_VERSION = 1
+BASEMAP_NAME = "HiRISE (synthetic)"
+DEM_NAME = "DEM (synthetic, 1 m)"
+
+ROCK_NAMES = ("Bounce Rock", "Lion Stone", "Last Chance", "Berry Bowl", "Escher", "Wopmay",
+              "Heat Shield Rock", "Block Island", "Shelter Island", "Marquette Island",
+              "Barberton", "Pilbara", "Tisdale", "Esperance")
+
+
+# -- rendering -------------------------------------------------------------------------------
+def hillshade(z: FloatArray, res: float, azimuth_deg: float = SUN_AZIMUTH,
+              elevation_deg: float = SUN_ELEVATION) -> FloatArray:
+    """Lambertian shading ``max(n . s, 0) / sin(e)`` of a height grid (row 0 north).
+
+    ``n`` is the surface normal from central differences, ``s`` the unit vector toward the sun
+    (azimuth clockwise from north, elevation ``e``); flat ground gives 1.  The output is two
+    pixels smaller than ``z`` in each axis (no border guess).
+
+    Examples
+    --------
+    >>> flat = np.zeros((5, 5))
+    >>> hillshade(flat, 1.0).round(6).tolist()[0]
+    [1.0, 1.0, 1.0]
+    >>> ramp = np.tile(np.arange(5.0), (5, 1))   # rising to the east: faces away from a W sun
+    >>> bool(hillshade(ramp, 1.0)[1, 1] < 1.0)
+    True
+    """
+    dzdx = (z[1:-1, 2:] - z[1:-1, :-2]) / (2 * res)
+    dzdy = (z[:-2, 1:-1] - z[2:, 1:-1]) / (2 * res)  # row 0 north: y decreases with row
+    a, e = math.radians(azimuth_deg), math.radians(elevation_deg)
+    sx, sy, sz = math.sin(a) * math.cos(e), math.cos(a) * math.cos(e), math.sin(e)
+    shade = (-dzdx * sx - dzdy * sy + sz) / np.sqrt(dzdx * dzdx + dzdy * dzdy + 1.0)
+    return np.maximum(shade, 0.0) / sz
+
+
+def render_block(terrain: Terrain, x0: float, y0: float, res: float, rows: int, cols: int,
+                 *, noise_key: tuple[int, ...] = (0,)) -> np.ndarray:
+    """The synthetic orbital image (uint8) of a block whose top-left corner is (x0, y0).
+
+    ``DN = 255 (albedo * shade - 0.08) / 0.62`` with a point-spread blur (Gaussian, 0.5 px)
+    and ~1.5 DN of noise, hashed from the pixel's global position so blocks join seamlessly.
+    """
+    b = 3
+    xs = x0 + (np.arange(-b, cols + b) + 0.5) * res
+    ys = y0 - (np.arange(-b, rows + b) + 0.5) * res
+    gx, gy = np.meshgrid(xs, ys)
+    z, alb = terrain.sample(gx, gy)
+    shade = hillshade(z, res)
+    v = alb[1:-1, 1:-1] * shade
+    v = ndimage.gaussian_filter(v, 0.5, mode="nearest")[b - 1:-(b - 1), b - 1:-(b - 1)]
+    ci = np.round((xs[b:-b] / res) - 0.5).astype(np.int64)
+    ri = np.round((ys[b:-b] / res) - 0.5).astype(np.int64)
+    u = hash_uniform(terrain.seed, 77, *noise_key, ri[:, None], ci[None, :])
+    u2 = hash_uniform(terrain.seed, 78, *noise_key, ri[:, None], ci[None, :])
+    noise = np.sqrt(-2 * np.log(1 - u)) * np.cos(2 * np.pi * u2) * 1.5
+    dn = 255.0 * (v - 0.08) / 0.62 + noise
+    return np.clip(np.round(dn), 0, 255).astype(np.uint8)
+
+
+def _profile(site: SiteFrame, width: int, height: int, res: float, dtype: str) -> dict[str, Any]:
+    e0, n0 = site.origin
+    return {
+        "driver": "GTiff", "width": width, "height": height, "count": 1, "dtype": dtype,
+        "crs": CRS.from_wkt(site.crs_wkt),
+        "transform": from_origin(e0 - width * res / 2, n0 + height * res / 2, res, res),
+        "tiled": True, "blockxsize": 512, "blockysize": 512, "compress": "deflate",
+        "predictor": 2 if dtype == "uint8" else 3, "BIGTIFF": "IF_SAFER",
+    }
+
+
+def _check_disk(path: Path, need: int) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    free = shutil.disk_usage(path.parent).free
+    if need > free:
+        raise DiskSpaceError(f"{path}: needs about {need / 1e9:.1f} GB, only "
+                             f"{free / 1e9:.1f} GB free")
+
+
+def _windows(width: int, height: int) -> list[tuple[int, int, int, int]]:
+    return [(r, c, min(BLOCK, height - r), min(BLOCK, width - c))
+            for r in range(0, height, BLOCK) for c in range(0, width, BLOCK)]
+
+
+def write_basemap(terrain: Terrain, site: SiteFrame, path: Path, size: int, *,
+                  progress: bool = True) -> Path:
+    """Render the ``size x size`` 0.25 m basemap centred on site (0, 0) into a GeoTIFF."""
+    _check_disk(path, int(size * size * 0.7) + (1 << 20))
+    tmp = path.with_name(f".{path.name}.tmp")
+    half = size * PIXEL_M / 2
+    wins = _windows(size, size)
+    try:
+        with rasterio.open(tmp, "w", **_profile(site, size, size, PIXEL_M, "uint8")) as ds:
+            for r, c, h, w in tqdm(wins, desc="basemap", unit="block", disable=not progress):
+                img = render_block(terrain, -half + c * PIXEL_M, half - r * PIXEL_M, PIXEL_M,
+                                   h, w)
+                ds.write(img, 1, window=Window(c, r, w, h))
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return path
+
+
+def write_dem(terrain: Terrain, site: SiteFrame, path: Path, size: int, *,
+              progress: bool = True) -> Path:
+    """The ground-truth orbital DEM (float32, 1 m, rocks left out) over the basemap."""
+    n = max(1, int(round(size * PIXEL_M / DEM_M)))
+    _check_disk(path, n * n * 4 + (1 << 20))
+    tmp = path.with_name(f".{path.name}.tmp")
+    half = n * DEM_M / 2
+    wins = _windows(n, n)
+    try:
+        with rasterio.open(tmp, "w", **_profile(site, n, n, DEM_M, "float32")) as ds:
+            for r, c, h, w in tqdm(wins, desc="dem", unit="block", disable=not progress):
+                xs = -half + (c + np.arange(w) + 0.5) * DEM_M
+                ys = half - (r + np.arange(h) + 0.5) * DEM_M
+                gx, gy = np.meshgrid(xs, ys)
+                z = terrain.height(gx, gy, rocks=False)
+                ds.write(z.astype(np.float32), 1, window=Window(c, r, w, h))
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return path
+
+
+# -- places, metadata, truth --------------------------------------------------------------------
+def demo_places(terrain: Terrain, trav: DemoTraverse) -> list[Place]:
+    """Named craters, and named rocks: the largest rock near some Navcam locations."""
+    half = terrain.extent_m / 2
+    out = [Place(c["name"], float(c["x"]), float(c["y"]), "crater",
+                 {"diameter_m": round(float(c["diameter"]), 2)})
+           for c in terrain.named_craters
+           if abs(c["x"]) < half and abs(c["y"]) < half]
+    nav = trav.navcam_idx
+    if nav.size == 0:
+        return out
+    picks = np.unique(np.linspace(0, nav.size - 1, min(len(ROCK_NAMES), nav.size)).astype(int))
+    for name, k in zip(ROCK_NAMES, picks, strict=False):
+        x, y = trav.true_xy[nav[k]]
+        rk = terrain.rocks_in(x - 10, y - 10, x + 10, y + 10)
+        d = np.hypot(rk["x"] - x, rk["y"] - y)
+        ok = (d > 2.0) & (np.abs(rk["x"]) < half) & (np.abs(rk["y"]) < half)
+        if not ok.any():
+            continue
+        j = np.flatnonzero(ok)[np.argmax(rk["a"][ok])]
+        out.append(Place(name, float(rk["x"][j]), float(rk["y"][j]), "rock",
+                         {"diameter_m": round(float(2 * rk["a"][j]), 2),
+                          "height_m": round(float(rk["h"][j]), 2),
+                          "sol": int(trav.sol[nav[k]])}))
+    return out
+
+
+_INSTRUMENTS = (
+    ("Pancam", "13-filter multispectral image", "P2"),
+    ("Mini-TES", "thermal infrared spectrum", "T1"),
+    ("Microscopic Imager", "close-up mosaic", "M3"),
+    ("APXS", "alpha particle X-ray spectrum", "A4"),
+    ("Mossbauer", "iron mineralogy spectrum", "B5"),
+)
+
+
+def location_meta(trav: DemoTraverse, places: list[Place], seed: int
+                  ) -> list[tuple[int, int, str, dict[str, Any]]]:
+    """Two instrument observations, an activity plan and the Navcam plan per location."""
+    rng = np.random.default_rng([seed, 3])
+    px = np.array([p.x for p in places]) if places else np.zeros(0)
+    py = np.array([p.y for p in places]) if places else np.zeros(0)
+    items: list[tuple[int, int, str, dict[str, Any]]] = []
+    for k, i in enumerate(trav.navcam_idx.tolist()):
+        s, d, sol = int(trav.site[i]), int(trav.drive[i]), int(trav.sol[i])
+        x, y = trav.true_xy[i]
+        target = "soil"
+        if px.size:
+            j = int(np.argmin(np.hypot(px - x, py - y)))
+            if math.hypot(px[j] - x, py[j] - y) < 60:
+                target = places[j].name
+        for ins in rng.choice(len(_INSTRUMENTS), 2, replace=False).tolist():
+            name, what, pre = _INSTRUMENTS[ins]
+            items.append((s, d, "observation", {
+                "instrument": name, "product": what, "sol": sol, "target": target,
+                "sequence": f"{pre}{int(rng.integers(100, 999))}",
+                "images": int(rng.integers(1, 14)) if name in ("Pancam", "Microscopic Imager")
+                else 1}))
+        az = trav.azimuth[k]
+        items.append((s, d, "activity_plan", {
+            "sol": sol, "title": f"Sol {sol} {'wall imaging' if trav.dense[k] else 'drive'}",
+            "activities": [
+                f"Navcam {'360 panorama' if az[1] - az[0] >= 360 else 'mosaic'} "
+                f"({int(trav.pairs[i])} pairs)",
+                f"Pancam {target}", "Mini-TES sky/ground stare",
+                "drive" if k + 1 < trav.navcam_idx.size else "end of plan"],
+        }))
+        items.append((s, d, "navcam_plan", _plan_entry(trav, k)))
+    return items
+
+
+def _plan_entry(trav: DemoTraverse, k: int) -> dict[str, Any]:
+    i = int(trav.navcam_idx[k])
+    a0, a1 = (float(v) for v in trav.azimuth[k])
+    return {"point": i, "site": int(trav.site[i]), "drive": int(trav.drive[i]),
+            "azimuth": [round(a0, 2), round(a1, 2)], "full": a1 - a0 >= 360.0,
+            "pairs": int(trav.pairs[i]), "dense": bool(trav.dense[k])}
+
+
+def navcam_plan(trav: DemoTraverse) -> dict[str, Any]:
+    """The ``navcam_plan.json`` document: every Navcam location's mosaic azimuth range."""
+    return {"version": 1, "azimuth": "degrees clockwise from north, [start, end]",
+            "dense_box": None if trav.dense_box is None else [float(v) for v in trav.dense_box],
+            "locations": [_plan_entry(trav, k) for k in range(trav.navcam_idx.size)]}
+
+
+def demo_dir(root: str | os.PathLike[str]) -> Path:
+    return Path(root) / "demo"
+
+
+def save_truth(root: str | os.PathLike[str], trav: DemoTraverse) -> Path:
+    """Write ``DATA/demo/truth.npz`` (atomically)."""
+    path = demo_dir(root) / "truth.npz"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(".truth.tmp.npz")
+    np.savez_compressed(
+        tmp, true_xy=trav.true_xy, reported_xy=trav.reported_xy, navcam_idx=trav.navcam_idx,
+        true_heading=trav.true_heading, heading=trav.heading, true_z=trav.true_z,
+        drive_index=trav.drive_index, slip=trav.slip, odometry=trav.odometry,
+        azimuth=trav.azimuth, dense=trav.dense,
+        dense_box=np.array(trav.dense_box if trav.dense_box else [np.nan] * 4))
+    os.replace(tmp, path)
+    return path
+
+
+def truth(project_root: str | os.PathLike[str]) -> dict[str, np.ndarray]:
+    """The demo's ground truth: ``true_xy``, ``reported_xy``, ``navcam_idx`` and more.
+
+    Raises :class:`NotFoundError` when the folder holds no demo build.
+    """
+    path = demo_dir(project_root) / "truth.npz"
+    if not path.exists():
+        raise NotFoundError(f"{path}: no demo ground truth here (run `rovermap demo`)")
+    with np.load(path) as f:
+        return {k: f[k] for k in f.files}
+
+
+# -- Navcam point clouds ------------------------------------------------------------------------
+def build_navcam(project: Project, terrain: Terrain, truth: dict[str, np.ndarray], *,
+                 seed: int = 0, progress: bool = True, size_px: int = 384) -> int:
+    """Synthesise each Navcam location's point cloud at its TRUE position and import it.
+
+    The cloud is made by :func:`rovermap.navcam.synth.synthesize_cloud` from the ground truth
+    at the true position and heading (with the location's mosaic azimuth range), saved as
+    ``DATA/demo/clouds/<P>.npz``, then built into the location's DEM/overhead/pyramid by
+    :func:`rovermap.navcam.products.build_location` at the *reported* position, so the mosaic
+    visibly misses the basemap's features until the location is corrected.  Returns the
+    number of locations built; 0 (with a message) when rovermap.navcam is not available.
+    """
+    try:
+        from ..navcam.products import build_location, is_done, register
+        from ..navcam.synth import synthesize_cloud
+    except ImportError as exc:
+        tqdm.write(f"rovermap demo: Navcam mosaics skipped ({exc}); the site has no mosaics")
+        return 0
+    site = project.require_site()
+    clouds = demo_dir(project.root) / "clouds"
+    clouds.mkdir(parents=True, exist_ok=True)
+    nav = truth["navcam_idx"]
+    trav = project.traverse()
+    if trav is None:
+        raise NotFoundError(f"{project.root}: the demo has no traverse yet")
+    built = 0
+    for k, i in enumerate(tqdm(nav.tolist(), desc="navcam", unit="loc", disable=not progress)):
+        f = clouds / f"{i}.npz"
+        if f.exists() and is_done(project.root, i, [f]):
+            built += 1
+            continue
+        hd = float(truth["true_heading"][i])
+        a0, a1 = (float(v) for v in truth["azimuth"][k])
+        az = None if a1 - a0 >= 360 else (a0 - hd, a1 - hd)
+        x, y = (float(v) for v in truth["true_xy"][i])
+        pts, inten = synthesize_cloud(terrain.height, terrain.albedo, (x, y), hd,
+                                      seed=seed * 1_000_003 + i, size_px=size_px,
+                                      azimuth_range=az)
+        tmp = f.with_name(f".{i}.tmp.npz")
+        np.savez(tmp, points=pts, intensity=inten)
+        os.replace(tmp, f)
+        prod = build_location(project.root, i, [f], site=site.to_dict(),
+                              position=(float(trav.xy[i, 0]), float(trav.xy[i, 1])),
+                              site_drive=(int(trav.site[i]), int(trav.drive[i])))
+        register(project, prod)
+        built += 1
+    return built
+
+
+# -- the build ----------------------------------------------------------------------------------
+def demo_params(size: int, seed: int, long: bool, dense: bool) -> dict[str, Any]:
+    return {"size": int(size), "seed": int(seed), "long": bool(long), "dense": bool(dense),
+            "version": BUILD_VERSION}
+
+
+def _clear(project: Project, meta: dict[str, Any] | None) -> None:
+    """Remove a previous demo build (its layers, places, metadata, corrections, mosaics)."""
+    layer_ids = list((meta or {}).get("layers", {}).values())
+    try:
+        from ..pyramid import remove_layer
+    except ImportError:
+        remove_layer = None
+    for lid in layer_ids:
+        try:
+            if remove_layer is not None:
+                remove_layer(project, lid)
+            else:
+                project.remove_layer(lid)
+        except NotFoundError:
+            pass
+    for m in project.mosaics():
+        try:
+            project.remove_layer(m["layer_id"])
+        except NotFoundError:
+            pass
+        shutil.rmtree(project.tiles_dir / m["layer_id"], ignore_errors=True)
+        shutil.rmtree(project.navcam_dir / str(m["point"]), ignore_errors=True)
+    with project.transaction() as db:
+        for table in ("places", "location_meta", "events", "mosaics", "traverse_points"):
+            db.execute(f"DELETE FROM {table}")
+        db.execute("DELETE FROM meta WHERE key = 'demo'")
+    shutil.rmtree(demo_dir(project.root), ignore_errors=True)
+
+
+def build_demo(root: str | os.PathLike[str], *, size: int = 8192, seed: int = 0,
+               long: bool = False, dense: bool = False, progress: bool = True,
+               rebuild: bool = False) -> Project:
+    """Build (or bring up to date) the demo site in the project folder ``root``.
+
+    Steps, each skipped when the meta ``demo`` records it done with the same parameters:
+    basemap GeoTIFF, DEM GeoTIFF, their tile pyramids (when :mod:`rovermap.pyramid` is
+    available), places + traverse + truth + location metadata, Navcam mosaics (when
+    :mod:`rovermap.navcam` is available).  ``rebuild`` starts from scratch.
+    """
+    if not (MIN_SIZE <= int(size) <= MAX_SIZE):
+        raise InputError(f"--size must be between {MIN_SIZE} and {MAX_SIZE} pixels, got {size}")
+    project = Project(root)
+    params = demo_params(size, seed, long, dense)
+    meta = project.get_meta("demo")
+    if meta is None and project.site is not None and not rebuild:
+        raise InputError(f"{project.root}: already holds a site that is not a demo; use another "
+                         "--data folder (or --rebuild to replace it)")
+    if rebuild or (meta is not None and meta.get("params") != params):
+        _clear(project, meta)
+        meta = None
+    state: dict[str, Any] = meta or {"params": params, "steps": {}, "layers": {}, "timing": {}}
+    steps, timing = state["steps"], state["timing"]
+
+    def done(step: str, seconds: float) -> None:
+        steps[step] = True
+        timing[step] = round(seconds, 2)
+        project.set_meta("demo", state)
+
+    site = SiteFrame.from_reference(DEMO_LAT, DEMO_LON)
+    if project.site is None:
+        project.set_site(site, name=SITE_NAME)
+    site = project.require_site()
+    terrain = Terrain(seed, size * PIXEL_M)
+    out = demo_dir(project.root)
+    out.mkdir(parents=True, exist_ok=True)
+    basemap, dem = out / "basemap.tif", out / "dem.tif"
+    if not (steps.get("basemap") and basemap.exists()):
+        t = time.perf_counter()
+        write_basemap(terrain, site, basemap, size, progress=progress)
+        done("basemap", time.perf_counter() - t)
+    if not (steps.get("dem") and dem.exists()):
+        t = time.perf_counter()
+        write_dem(terrain, site, dem, size, progress=progress)
+        done("dem", time.perf_counter() - t)
+    if not steps.get("pyramid"):
+        t = time.perf_counter()
+        try:
+            from ..pyramid import add_image_layer
+        except ImportError as exc:
+            tqdm.write(f"rovermap demo: tile pyramids skipped ({exc}); the GeoTIFFs are in {out}")
+        else:
+            for key, path, name, kind in (("basemap", basemap, BASEMAP_NAME, "image"),
+                                          ("dem", dem, DEM_NAME, "dem")):
+                if key not in state["layers"]:
+                    lay = add_image_layer(project, path, name=name, kind=kind,
+                                          progress=progress)
+                    state["layers"][key] = lay["id"]
+                    project.set_meta("demo", state)
+            done("pyramid", time.perf_counter() - t)
+    if not steps.get("traverse") or not (out / "truth.npz").exists():
+        t = time.perf_counter()
+        with project.transaction() as db:
+            for table in ("places", "location_meta", "events"):
+                db.execute(f"DELETE FROM {table}")
+        trav = generate_traverse(terrain, seed=seed, long=long, dense=dense, progress=progress)
+        places = demo_places(terrain, trav)
+        project.add_places(places)
+        project.set_traverse(Traverse.from_xy(
+            trav.reported_xy, sol=trav.sol, site=trav.site, drive=trav.drive, z=trav.z,
+            heading=trav.heading, pairs=trav.pairs))
+        save_truth(project.root, trav)
+        plan = out / "navcam_plan.json"
+        tmp = plan.with_name(".navcam_plan.json.tmp")
+        tmp.write_text(json.dumps(navcam_plan(trav), indent=1))
+        os.replace(tmp, plan)
+        project.add_location_meta(location_meta(trav, places, seed))
+        state["traverse"] = traverse_stats(trav.true_xy, trav.reported_xy, trav.navcam_idx,
+                                           trav.drive_index)
+        done("traverse", time.perf_counter() - t)
+    if not steps.get("navcam"):
+        t = time.perf_counter()
+        n = build_navcam(project, terrain, truth(project.root), seed=seed, progress=progress)
+        if n:
+            done("navcam", time.perf_counter() - t)
+    state["complete"] = all(steps.get(k) for k in
+                            ("basemap", "dem", "pyramid", "traverse", "navcam"))
+    project.set_meta("demo", state)
+    return project
+
+
+def traverse_stats(true_xy: FloatArray, reported_xy: FloatArray, navcam_idx: np.ndarray,
+                   drive_index: np.ndarray) -> dict[str, float]:
+    """Reported-vs-true error figures (m) of a traverse and its mean per-drive drift.
+
+    Examples
+    --------
+    >>> t = np.array([[0.0, 0.0], [0.0, 10.0]])
+    >>> r = np.array([[0.0, 0.0], [0.0, 11.0]])
+    >>> s = traverse_stats(t, r, np.array([1]), np.array([0, 0]))
+    >>> s["max_m"], s["navcam_mean_m"], s["drive_drift_mean"]
+    (1.0, 1.0, 0.090909)
+    """
+    from .traverse import drive_errors
+
+    err = np.hypot(*(reported_xy - true_xy).T)
+    _, drift = drive_errors(true_xy, reported_xy, drive_index)
+    nav = err[navcam_idx] if navcam_idx.size else np.zeros(1)
+    seg = np.hypot(*np.diff(true_xy, axis=0).T)
+    return {
+        "points": int(true_xy.shape[0]), "navcam": int(navcam_idx.size),
+        "length_m": round(float(seg.sum()), 1),
+        "rms_m": round(float(np.sqrt((err**2).mean())), 3), "max_m": round(float(err.max()), 3),
+        "navcam_rms_m": round(float(np.sqrt((nav**2).mean())), 3),
+        "navcam_mean_m": round(float(nav.mean()), 3), "navcam_max_m": round(float(nav.max()), 3),
+        "drive_drift_mean": round(float(drift.mean()), 6),
+    }
