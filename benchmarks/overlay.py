@@ -43,6 +43,8 @@ from tqdm import tqdm
 from rovermap.models import Traverse
 from rovermap.overlay import (
     DEFAULT_GRID,
+    MosaicIndex,
+    PlacedMosaic,
     PlanStats,
     build_masks,
     composite,
@@ -75,8 +77,13 @@ def traverse_xy(n: int, rng: np.random.Generator) -> np.ndarray:
     return xy
 
 
-def mosaic_rgba(seed: int, res: float) -> np.ndarray:
-    """One synthetic Navcam mosaic: a 30 m disc at ``res`` m/pixel, RGBA uint8."""
+def mosaic_rgba(seed: int, res: float, holes: str = "brief") -> np.ndarray:
+    """One synthetic Navcam mosaic: a 30 m disc at ``res`` m/pixel, RGBA uint8.
+
+    ``brief``: a 1 m hole under the rover, 2-3 shadow wedges, 60 % of them partial sectors.
+    ``rocks``: also 10-30 radial rock shadows and sparse returns (up to 25 % missing pixels)
+    near the rim, as in real Navcam DEMs.
+    """
     rng = np.random.default_rng(seed)
     n = math.ceil(30.0 / res)
     c = (np.arange(n) + 0.5) * res - n * res / 2
@@ -90,16 +97,21 @@ def mosaic_rgba(seed: int, res: float) -> np.ndarray:
     for _ in range(rng.integers(2, 4)):                             # mast / panel shadow wedges
         a0, w = rng.uniform(0, 360), rng.uniform(3, 9)
         valid &= ~(((th - a0) % 360) <= w)
-    for _ in range(rng.integers(10, 30)):                           # rock shadows, radial
-        rr, aa = rng.uniform(2, 13), rng.uniform(0, 2 * np.pi)
-        px, py = rr * np.cos(aa), rr * np.sin(aa)
-        ln, wd = rng.uniform(0.3, 2.0), rng.uniform(0.15, 0.6)
-        dx, dy = x - px, y - py
-        along = dx * np.cos(aa) + dy * np.sin(aa)
-        across = -dx * np.sin(aa) + dy * np.cos(aa)
-        valid &= ~((along >= 0) & (along <= ln) & (np.abs(across) <= wd))
-    sparse = np.clip((r - 11.0) / 4.0, 0, 1) * 0.25                 # few returns near the rim
-    valid &= rng.random(r.shape) >= sparse
+    if holes == "rocks":
+        for _ in range(rng.integers(10, 30)):                       # rock shadows, radial
+            rr, aa = rng.uniform(2, 13), rng.uniform(0, 2 * np.pi)
+            px, py = rr * np.cos(aa), rr * np.sin(aa)
+            ln, wd = rng.uniform(0.3, 2.0), rng.uniform(0.15, 0.6)
+            j0 = max(0, int((px - ln - wd - c[0]) / res))           # a local window
+            j1 = min(n, int((px + ln + wd - c[0]) / res) + 2)
+            i0 = max(0, int((-py - ln - wd - c[0]) / res))
+            i1 = min(n, int((-py + ln + wd - c[0]) / res) + 2)
+            dx, dy = x[i0:i1, j0:j1] - px, y[i0:i1, j0:j1] - py
+            along = dx * np.cos(aa) + dy * np.sin(aa)
+            across = -dx * np.sin(aa) + dy * np.cos(aa)
+            valid[i0:i1, j0:j1] &= ~((along >= 0) & (along <= ln) & (np.abs(across) <= wd))
+        sparse = np.clip((r - 11.0) / 4.0, 0, 1) * 0.25             # few returns near the rim
+        valid &= rng.random(r.shape) >= sparse
     base = rng.uniform(60, 220, 3)
     shade = 0.75 + 0.25 * np.sin(x * rng.uniform(0.5, 3)) * np.cos(y * rng.uniform(0.5, 3))
     rgb = np.clip(base[None, None, :] * shade[..., None] + rng.normal(0, 8, (n, n, 1)), 0, 255)
@@ -146,15 +158,17 @@ def write_pyramid(rgba: np.ndarray, out: Path, res: float, fmt: str) -> dict[str
     return info
 
 
-def _make_one(job: tuple[int, int, float, str, str]) -> tuple[int, dict[str, Any]]:
-    point, seed, res, fmt, tiles_dir = job
-    info = write_pyramid(mosaic_rgba(seed, res), Path(tiles_dir) / f"mosaic-{point}", res, fmt)
+def _make_one(job: tuple[int, int, float, str, str, str]) -> tuple[int, dict[str, Any]]:
+    point, seed, res, fmt, holes, tiles_dir = job
+    info = write_pyramid(mosaic_rgba(seed, res, holes), Path(tiles_dir) / f"mosaic-{point}",
+                         res, fmt)
     build_masks(Path(tiles_dir) / f"mosaic-{point}")
     return point, info
 
 
-def generate(root: Path, n: int, res: float, fmt: str, seed: int, workers: int) -> Project:
-    params = {"n": n, "res": res, "fmt": fmt, "seed": seed, "v": 2}
+def generate(root: Path, n: int, res: float, fmt: str, holes: str, seed: int, workers: int
+             ) -> Project:
+    params = {"n": n, "res": res, "fmt": fmt, "holes": holes, "seed": seed, "v": 3}
     manifest = root / "bench.json"
     if manifest.exists() and json.loads(manifest.read_text()) == params:
         return Project(root, create=False)
@@ -163,7 +177,7 @@ def generate(root: Path, n: int, res: float, fmt: str, seed: int, workers: int) 
     rng = np.random.default_rng(seed)
     xy = traverse_xy(n, rng)
     proj.set_traverse(Traverse.from_xy(xy))
-    jobs = [(p, seed * 100_003 + p, res, fmt, str(proj.tiles_dir)) for p in range(n)]
+    jobs = [(p, seed * 100_003 + p, res, fmt, holes, str(proj.tiles_dir)) for p in range(n)]
     infos: dict[int, dict[str, Any]] = {}
     with ProcessPoolExecutor(workers) as ex:
         for point, info in tqdm(ex.map(_make_one, jobs, chunksize=4), total=n,
@@ -315,6 +329,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--n", type=int, default=320, help="synthetic mosaics (default 320)")
     ap.add_argument("--resolution", type=float, default=0.04, help="m/pixel (default 0.04)")
     ap.add_argument("--format", choices=["webp", "png"], default="webp")
+    ap.add_argument("--holes", choices=["brief", "rocks"], default="brief",
+                    help="brief: centre hole, wedges, sectors; rocks: also rock shadows and "
+                    "sparse rim returns")
     ap.add_argument("--seed", type=int, default=7)
     ap.add_argument("--erosion", type=int, default=3)
     ap.add_argument("--mask-factor", type=int, default=1)
@@ -327,8 +344,10 @@ def main(argv: list[str] | None = None) -> int:
         proj = Project(a.project, create=False)
         src = f"project {a.project}"
     else:
-        proj = generate(a.out, a.n, a.resolution, a.format, a.seed, a.workers)
-        src = f"synthetic: {a.n} mosaics, {a.resolution * 100:g} cm, {a.format}, in {a.out}"
+        out = a.out / f"{a.holes}-{a.n}-{a.resolution * 100:g}cm-{a.format}"
+        proj = generate(out, a.n, a.resolution, a.format, a.holes, a.seed, a.workers)
+        src = (f"synthetic: {a.n} mosaics, {a.resolution * 100:g} cm, {a.format}, holes "
+               f"{a.holes}, in {out}")
     t_gen = time.perf_counter() - t0
     trav = proj.traverse()
     rows = proj.mosaics()
@@ -462,6 +481,35 @@ def main(argv: list[str] | None = None) -> int:
     print(f"where to run    server: plan JSON median {statistics.median(pbytes):.0f} B per map "
           f"tile; browser: would first download masks of {len(touched)} mosaics = "
           f"{mbytes / 1e6:.2f} MB")
+
+    # How the saving grows with density: the same pyramids placed along extra random walks in
+    # the same area (x2, x4), against the exact-visibility bound (erosion 1: every tile that
+    # shows at least one pixel; no renderer of the same picture can fetch fewer).
+    print("\n== density sweep (plans only; centre views, fetched = distinct tiles) ==")
+    print(f"{'mosaics':>8} {'view':>5} {'full':>6} {'exact':>6} {'culled':>6} {'ratio':>6} "
+          f"{'bound':>6}")
+    rng = np.random.default_rng(a.seed + 1)
+    base = list(ov.index.mosaics)
+    for mult in ((1, 4) if a.quick else (1, 2, 4)):
+        placed = list(base)
+        for k in range(1, mult):
+            xy = traverse_xy(len(base), rng)
+            placed += [PlacedMosaic(10_000 * k + m.point, m.layer_id, m.info, 10_000 * k + i,
+                                    (float(xy[i, 0]), float(xy[i, 1])), m.pyramid_dir)
+                       for i, m in enumerate(base)]
+        idx = MosaicIndex(placed)
+        for z in ((13,) if a.quick else (13, 12)):
+            tx, ty = ov.grid.tile_at(z, AREA / 2, AREA / 2)
+            counts = []
+            for kw in ({"cull": False}, {"erosion": 1}, {"erosion": a.erosion}):
+                got: set[tuple[int, int, int, int]] = set()
+                for i in range(-2, 2):
+                    for j in range(-2, 2):
+                        got.update(plan_tile(idx, ov.store, ov.grid.tile_bounds(z, tx + i, ty + j),
+                                             ov.grid.resolution(z), **kw))
+                counts.append(len(got))
+            print(f"{len(placed):>8} {'z' + str(z):>5} {counts[0]:>6} {counts[1]:>6} "
+                  f"{counts[2]:>6} {counts[0] / counts[2]:>5.1f}x {counts[0] / counts[1]:>5.1f}x")
 
     # Index: STRtree vs brute force (the paper used a quadtree).
     boxes = [ov.grid.tile_bounds(*t) for t in tiles]

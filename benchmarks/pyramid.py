@@ -61,9 +61,9 @@ def generate(path: Path, width: int, height: int) -> None:
 
     import pyvips
     import rasterio
-    from rasterio.transform import from_origin
 
     from rovermap.body import MARS, equirectangular_crs
+    from rovermap.raster import north_up
 
     ims = []
     for n, seed in ((2048, 1), (1531, 2), (509, 3)):
@@ -77,7 +77,7 @@ def generate(path: Path, width: int, height: int) -> None:
         warnings.simplefilter("ignore")
         with rasterio.open(path, "r+") as ds:  # make it a GeoTIFF (Gale crater, 0.25 m/px)
             ds.crs = equirectangular_crs(MARS, 0.0).to_wkt()
-            ds.transform = from_origin(8_142_406.0, -276_455.0, 0.25, 0.25)
+            ds.transform = north_up(8_142_406.0, -276_455.0, 0.25)
 
 
 def run(cmd: list[str], label: str) -> tuple[float, int, str]:
@@ -119,13 +119,27 @@ print(f"import {t1 - t0:.2f} s, build {t2 - t1:.2f} s, max_zoom {info['max_zoom'
 """
 
 
+PYVIPS_CHILD = """
+import sys, pyvips
+im = pyvips.Image.new_from_file(sys.argv[1], access="sequential")
+opts = {"Q": int(sys.argv[4])} if sys.argv[3] != "webp" else {"Q": int(sys.argv[4]),
+                                                             "effort": int(sys.argv[5])}
+im.dzsave(sys.argv[2], layout="google", tile_size=256, overlap=0, depth="onetile",
+          suffix="." + ("jpg" if sys.argv[3] == "jpeg" else sys.argv[3])
+          + "[" + ",".join(f"{k}={v}" for k, v in opts.items()) + "]",
+          background=[0], skip_blanks=-1, keep="none")
+"""
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--megapixels", type=float, default=1000.0,
                     help="size of the generated image (default 1000 = 1 gigapixel)")
     ap.add_argument("--no-webp", action="store_true", help="skip the WebP runs")
-    ap.add_argument("--repeat", type=int, default=2,
+    ap.add_argument("--repeat", type=int, default=3,
                     help="JPEG runs of each builder (alternating order; best is kept)")
+    ap.add_argument("--no-pyvips", action="store_true",
+                    help="skip the plain pyvips dzsave baseline (libvips 8.18 of pyvips-binary)")
     ap.add_argument("--tmp", default="/tmp", help="parent folder of the temporary work dir")
     args = ap.parse_args()
 
@@ -164,10 +178,16 @@ def main() -> None:
                         "--skip-blanks", "-1"]
             rm_cmd = [sys.executable, "-c", ROVERMAP_CHILD, str(src),
                       str(work / "layers" / "rovermap-out"), fmt, str(q)]
-            for i in range(repeat):  # alternate the order; keep the best of each
+            pv_cmd = [sys.executable, "-c", PYVIPS_CHILD, str(src), str(work / "pyvips-out"),
+                      fmt, str(q), str(WEBP_EFFORT)]
+            for i in range(repeat):  # rotate the order; keep the best of each
                 order = [("vips dzsave", vips_cmd, work / "vips-out"),
-                         ("rovermap", rm_cmd, work / "layers")]
-                for label, cmd, out in order if i % 2 == 0 else order[::-1]:
+                         ("rovermap", rm_cmd, work / "layers"),
+                         ("pyvips dzsave", pv_cmd, work / "pyvips-out")]
+                if args.no_pyvips:
+                    order = order[:2]
+                k = i % len(order)
+                for label, cmd, out in order[k:] + order[:k]:
                     dt, rss, msg = run(cmd, label)
                     n, size = tree_stats(out)
                     shutil.rmtree(out)
@@ -181,15 +201,19 @@ def main() -> None:
                         results[key] = (best[0], max(rss, best[1]), best[2], best[3])
         print()
         print(f"best of {args.repeat} (JPEG), 1 (WebP effort {WEBP_EFFORT}); peak = max over runs")
-        print(f"{'build':<20}{'wall s':>9}{'Mpx/s':>9}{'peak MiB':>10}{'tiles':>8}"
+        print(f"{'build':<22}{'wall s':>9}{'Mpx/s':>9}{'peak MiB':>10}{'tiles':>8}"
               f"{'MiB out':>9}{'7.89 Gpx (min)':>16}")
         for k, (dt, rss, n, size) in results.items():
-            print(f"{k:<20}{dt:>9.2f}{npix / 1e6 / dt:>9.1f}{rss / 2**20:>10.0f}{n:>8}"
+            print(f"{k:<22}{dt:>9.2f}{npix / 1e6 / dt:>9.1f}{rss / 2**20:>10.0f}{n:>8}"
                   f"{size / 2**20:>9.0f}{dt * PAPER_PIXELS / npix / 60:>16.1f}")
         print()
         for fmt, *_ in formats:
             r = results[f"rovermap {fmt}"][0] / results[f"vips dzsave {fmt}"][0]
             print(f"ratio rovermap / vips dzsave ({fmt}): {r:.3f} (target <= 1.25 for jpeg)")
+            if f"pyvips dzsave {fmt}" in results:
+                r2 = results[f"rovermap {fmt}"][0] / results[f"pyvips dzsave {fmt}"][0]
+                print(f"ratio rovermap / plain pyvips dzsave ({fmt}): {r2:.3f} "
+                      "(rovermap's own overhead: imports, renaming, pyramid.json)")
         peak = max(v[1] for k, v in results.items() if k.startswith("rovermap"))
         print(f"rovermap peak memory: {peak / 2**20:.0f} MiB (target < 1024 MiB)")
     finally:

@@ -15,6 +15,7 @@ from rovermap.errors import InputError, InputNotFoundError
 from rovermap.project import Project
 from rovermap.pyramid import add_image_layer
 from rovermap.raster import (
+    apply_affine,
     colour_ramp,
     hillshade,
     open_raster,
@@ -66,7 +67,7 @@ def test_colour_ramp_and_stretch() -> None:
 
 # -- opening -----------------------------------------------------------------------------------
 def test_open_raster_errors(tmp_path: Path) -> None:
-    with pytest.raises(InputNotFoundError, match="nope.tif"):
+    with pytest.raises(InputNotFoundError, match=r"nope\.tif"):
         open_raster(tmp_path / "nope.tif")
     txt = tmp_path / "notes.tif"
     txt.write_text("this is not an image\n")
@@ -111,7 +112,8 @@ def test_sample_point_other_crs_and_nodata(tmp_path: Path) -> None:
     # a site in a different equirectangular projection (centred on Gale)
     with rasterio.open(f) as ds:
         native = SiteFrame.from_crs(ds.crs.to_wkt(), 0.0, 0.0)
-        centre_46, centre_0 = ds.xy(4, 6), ds.xy(0, 0)
+        centre_46 = apply_affine(ds.transform, 6.5, 4.5)
+        centre_0 = apply_affine(ds.transform, 0.5, 0.5)
     lon, lat = native.to_lonlat(*native.from_projected(*centre_46))
     site = SiteFrame.from_reference(float(lat), float(lon))
     assert not site.crs.equals(native.crs)

@@ -48,16 +48,17 @@ import pyvips
 import rasterio
 import rasterio.windows
 from rasterio.enums import ColorInterp, Resampling
-from rasterio.transform import from_origin
 from rasterio.vrt import WarpedVRT
 from tqdm import tqdm
 
 from .body import SiteFrame
 from .errors import DiskSpaceError, InputError, NotFoundError, RovermapError
 from .raster import (
+    apply_affine,
     colour_ramp,
     has_georeferencing,
     hillshade,
+    north_up,
     open_raster,
     percentile_limits,
     quiet_gdal,
@@ -92,6 +93,7 @@ tiles, which for the paper's 7.89-gigapixel map is an hour of CPU."""
 _BYTES_PER_PIXEL = {"webp": 0.5, "jpeg": 0.75, "png": 1.0}  # png: per band
 _STRIP_BYTES = 64 * 2**20  # rasterio strip budget (bytes per read)
 DEM_NODATA = -32767.0
+GDAL_CACHE_MB = 256
 DemStyleName = str
 
 
@@ -155,8 +157,7 @@ class _Plan:
     def transform(self) -> Any:
         """Geotransform in the site CRS (projected metres)."""
         e0, n0 = self.site.origin
-        return from_origin(self.extent[0] + e0, self.extent[3] + n0,
-                           self.resolution, self.resolution)
+        return north_up(self.extent[0] + e0, self.extent[3] + n0, self.resolution)
 
 
 def _bands(ds: Any) -> tuple[list[int], int | None]:
@@ -189,7 +190,7 @@ def same_crs(a: Any, b: Any, bounds: tuple[float, float, float, float] | None = 
 def _site_from_dataset(ds: Any) -> SiteFrame:
     """The site defined by a georeferenced image: reference point at the image centre."""
     crs = pyproj.CRS(ds.crs.to_wkt())
-    cx, cy = ds.transform * (ds.width / 2.0, ds.height / 2.0)
+    cx, cy = apply_affine(ds.transform, ds.width / 2.0, ds.height / 2.0)
     if crs.is_projected:
         from .body import MARS
 
@@ -522,9 +523,12 @@ def _vips_direct(src: Path, plan: _Plan) -> tuple[pyvips.Image, dict[str, Any]] 
     if (im.width, im.height, im.bands) != (ds.width, ds.height, ds.count):
         return None
     extra: dict[str, Any] = {}
-    colour = im[plan.colour[0] - 1]
-    if len(plan.colour) > 1:
-        colour = colour.bandjoin([im[b - 1] for b in plan.colour[1:]])
+    if plan.colour == list(range(1, im.bands + 1)):
+        colour = im  # all bands are colour: no band extraction in the pipeline
+    else:
+        colour = im[plan.colour[0] - 1]
+        if len(plan.colour) > 1:
+            colour = colour.bandjoin([im[b - 1] for b in plan.colour[1:]])
     alpha = im[plan.alpha - 1] if plan.alpha is not None else None
     if ds.nodata is not None and alpha is None:
         nod = (colour == ds.nodata)
@@ -700,6 +704,8 @@ def build_pyramid(
         raise InputError(f"quality must be 1..100, not {quality}")
     tile_size = int(tile_size)
     with contextlib.ExitStack() as stack:
+        # bounded GDAL block cache (its default is 5% of RAM); threaded JPEG 2000 decoding
+        stack.enter_context(rasterio.Env(GDAL_CACHEMAX=GDAL_CACHE_MB, GDAL_NUM_THREADS="ALL_CPUS"))
         ds = stack.enter_context(open_raster(src))
         plan = _plan(ds, src, site, pixel_size, origin, stack)
         if kind == "dem" and len(plan.colour) != 1:
@@ -712,6 +718,7 @@ def build_pyramid(
         _check_disk(src, dest.parent, need, disk_free or _disk_free)
         _clean_stale(dest)
         if dem_copy is not None:
+            dem_copy.parent.mkdir(parents=True, exist_ok=True)
             _clean_stale(dem_copy)
         tmp = _tmp_sibling(dest)
         dem_tmp = _tmp_sibling(dem_copy) if dem_copy is not None else None

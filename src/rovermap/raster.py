@@ -95,6 +95,25 @@ def open_raster(path: str | os.PathLike[str]) -> Any:
         ) from exc
 
 
+def apply_affine(t: Any, x: float, y: float) -> tuple[float, float]:
+    """``t * (x, y)`` for an :class:`affine.Affine` (spelled out: affine 3 deprecates ``*``).
+
+    Examples
+    --------
+    >>> from affine import Affine
+    >>> apply_affine(Affine(0.5, 0.0, 100.0, 0.0, -0.5, 200.0), 2.0, 4.0)
+    (101.0, 198.0)
+    """
+    return t.a * x + t.b * y + t.c, t.d * x + t.e * y + t.f
+
+
+def north_up(west: float, north: float, res: float) -> Any:
+    """The north-up geotransform with top-left corner (west, north) and square pixels."""
+    from affine import Affine
+
+    return Affine(res, 0.0, west, 0.0, -res, north)
+
+
 def has_georeferencing(ds: Any) -> bool:
     """True when ``ds`` has a CRS and a non-identity geotransform."""
     return ds.crs is not None and not ds.transform.is_identity
@@ -159,7 +178,8 @@ def hillshade(
         shade = max(0, n . s)
 
     with ``s`` the unit vector towards the sun (azimuth clockwise from north, altitude above
-    the horizon).  Edges repeat the border cells; a NaN height makes its neighbours NaN.
+    the horizon).  Edges repeat the border cells; a NaN height makes itself and its
+    neighbours NaN.
 
     Examples
     --------
@@ -188,6 +208,7 @@ def hillshade(
     sx, sy, sz = math.sin(az) * math.cos(alt), math.cos(az) * math.cos(alt), math.sin(alt)
     norm = np.sqrt(gx * gx + gy * gy + 1.0)
     shade = (-gx * sx - gy * sy + sz) / norm
+    shade[np.isnan(a)] = np.nan
     return np.clip(shade, 0.0, 1.0)
 
 
@@ -258,7 +279,7 @@ def sample_point(
         ds_wkt = ds.crs.to_wkt()
         if not pyproj.CRS(ds_wkt).equals(site.crs, ignore_axis_order=True):
             e, n = _transformer(site.crs_wkt, ds_wkt).transform(float(e), float(n))
-        col, row = ~ds.transform * (float(e), float(n))
+        col, row = apply_affine(~ds.transform, float(e), float(n))
         if not (math.isfinite(col) and math.isfinite(row)):
             return None
         return _read_pixel(ds, math.floor(row), math.floor(col))

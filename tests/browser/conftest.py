@@ -68,8 +68,10 @@ def project_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A small project folder: the demo (1024 px) or, before it exists, the fixture."""
     root = tmp_path_factory.mktemp("browser") / "data"
     if _demo_available():
+        # --no-navcam: the mosaics take minutes to build and the suite has ~3 minutes
         subprocess.run([*_rovermap(), "--data", str(root), "demo", "--size", "1024",
-                        "--no-serve"], check=True, timeout=300, capture_output=True)
+                        "--no-navcam", "--no-serve"], check=True, timeout=300,
+                       capture_output=True)
     else:
         _load_fixture_builder().build(root)
     return root
@@ -112,7 +114,8 @@ def server(project_dir: Path) -> Iterator[str]:
 
 
 @pytest.fixture(scope="session")
-def browser() -> Iterator[Any]:
+def browser(server: str) -> Iterator[Any]:
+    """Chromium; depends on the server so that it closes first (no open event streams)."""
     from playwright.sync_api import sync_playwright
 
     if not Path(CHROMIUM).exists():

@@ -13,9 +13,9 @@ from pathlib import Path
 import numpy as np
 import rasterio
 import rasterio.errors
-from rasterio.transform import from_origin
 
 from rovermap.body import MARS, equirectangular_crs
+from rovermap.raster import north_up
 
 REAL_DEM = (Path(__file__).resolve().parents[3] / "shared" / "realdata" / "orbital"
             / "msl_gale_mmgis_test_mission" / "Data" / "missionDEM.tif")
@@ -57,7 +57,7 @@ def write_geotiff(path: Path, data: np.ndarray, *, res: float = 0.25, e0: float 
         profile |= {"tiled": True, "blockxsize": 256, "blockysize": 256}
     if crs is not None:
         profile |= {"crs": mars_eqc_wkt() if crs == "mars" else crs,
-                    "transform": from_origin(e0, n0, res, res)}
+                    "transform": north_up(e0, n0, res)}
     if nodata is not None:
         profile["nodata"] = nodata
     if data.shape[0] == 3 and data.dtype == np.uint8:
@@ -73,7 +73,7 @@ def write_jp2(path: Path, data: np.ndarray, *, res: float = 0.25) -> Path:
     """A lossless JPEG 2000 (GeoJP2/GMLJP2 georeferenced) written with JP2OpenJPEG."""
     profile = {"driver": "JP2OpenJPEG", "width": data.shape[2], "height": data.shape[1],
                "count": data.shape[0], "dtype": str(data.dtype), "crs": mars_eqc_wkt(),
-               "transform": from_origin(E0, N0, res, res), "QUALITY": 100,
+               "transform": north_up(E0, N0, res), "QUALITY": 100,
                "REVERSIBLE": "YES", "RESOLUTIONS": 2}
     with rasterio.open(path, "w", **profile) as dst:
         dst.write(data)

@@ -35,9 +35,9 @@ def pds3_product(path: Path, image: np.ndarray, *, sample_type: str = "PC_REAL",
         st, bits = sample_type, a.dtype.itemsize * 8
     rb = samples * data.dtype.itemsize
     der = "" if derived is None else (
-        "GROUP = DERIVED_IMAGE_PARMS\n  DERIVED_IMAGE_TYPE = {d}\n"
-        "  MISSING_CONSTANT = (0.0, 0.0, 0.0)\n  REFERENCE_COORD_SYSTEM_NAME = {f}\n"
-        "END_GROUP = DERIVED_IMAGE_PARMS\n").format(d=derived, f=frame)
+        f"GROUP = DERIVED_IMAGE_PARMS\n  DERIVED_IMAGE_TYPE = {derived}\n"
+        f"  MISSING_CONSTANT = (0.0, 0.0, 0.0)\n  REFERENCE_COORD_SYSTEM_NAME = {frame}\n"
+        "END_GROUP = DERIVED_IMAGE_PARMS\n")
     body = (
         "PDS_VERSION_ID = PDS3\nRECORD_TYPE = FIXED_LENGTH\nRECORD_BYTES = {rb}\n"
         "FILE_RECORDS = {fr}\nLABEL_RECORDS = {lr}\n^IMAGE = {ptr}\n"

@@ -40,7 +40,7 @@ def test_pds3_xyz_site_frame_to_enu(write_xyz, tmp_path):
     np.testing.assert_allclose(pts[:, 0], xyz[1] - 2.0, atol=1e-6)
     np.testing.assert_allclose(pts[:, 1], xyz[0] - 1.0, atol=1e-6)
     np.testing.assert_allclose(pts[:, 2], 0.1, atol=1e-6)
-    assert inten.dtype == np.float32 and 0 <= inten.min() and inten.max() <= 1
+    assert inten.dtype == np.float32 and inten.min() >= 0 and inten.max() <= 1
     assert np.all(np.diff(inten) > 0)  # the image's ramp, pixel for pixel
     lab = xyz_label(p)
     assert (lab["site"], lab["drive"]) == (12, 34)
@@ -134,7 +134,7 @@ def test_npz(tmp_path):
     with pytest.raises(InputError, match="no 'points'"):
         read_cloud(p)
     p.write_bytes(b"not a zip")
-    with pytest.raises(InputError, match="c.npz"):
+    with pytest.raises(InputError, match=r"c\.npz"):
         read_cloud(p)
     with pytest.raises(InputNotFoundError):
         read_cloud(tmp_path / "nope.npz")
@@ -239,7 +239,7 @@ def test_las(tmp_path):
     _las(p, np.zeros(3, np.uint16), rgb=np.array([0, 32768, 65535], np.uint16))
     np.testing.assert_allclose(read_cloud(p)[1], [0, 0.5, 1.0], atol=1e-4)
     p.write_bytes(b"LASF" + b"\0" * 50)
-    with pytest.raises(InputError, match="c.las"):
+    with pytest.raises(InputError, match=r"c\.las"):
         read_cloud(p)
 
 

@@ -24,7 +24,7 @@ def test_deterministic_and_seed_dependent(terrain):
     np.testing.assert_array_equal(i1, i2)
     p3, _ = synthesize_cloud(h, a, (0.5, 0.5), 10.0, seed=4, size_px=96)
     assert not np.array_equal(p1, p3)
-    assert i1.dtype == np.float32 and 0 <= i1.min() and i1.max() <= 1
+    assert i1.dtype == np.float32 and i1.min() >= 0 and i1.max() <= 1
 
 
 def test_no_data_under_the_rover_and_within_range():
@@ -36,16 +36,19 @@ def test_no_data_under_the_rover_and_within_range():
     # the whole circle is covered, but for the mast's wedge behind the rover
     az = np.degrees(np.arctan2(pts[:, 0], pts[:, 1])) % 360
     hist, _ = np.histogram(az, bins=36, range=(0, 360))
-    assert (hist > 0).sum() >= 35 and hist[18] == 0  # 180-190 degrees: behind, mast
+    assert (hist > 0).sum() == 36
+    assert not np.any((az > 174) & (az < 186))  # behind the camera: the mast
 
 
 def test_range_error_grows_with_the_square_of_range():
     h, a = flat()
     pts, _ = synthesize_cloud(h, a, (0.0, 0.0), 0.0, seed=1, size_px=256, n_outliers=0)
-    r = np.hypot(pts[:, 0], pts[:, 1])
-    near = pts[(r > 2) & (r < 3), 2].std()
-    far = pts[(r > 8) & (r < 12), 2].std()
-    assert far > 4 * near > 0
+    d = np.hypot(pts[:, 0], pts[:, 1])
+    drop = 1.5 - pts[:, 2]                      # below the camera
+    r = np.hypot(d, drop)                       # measured range, along the pixel's ray
+    err = r - 1.5 * r / drop                    # minus the true range to the flat ground
+    rel = [err[(d > a) & (d < b)].std() / ((a + b) / 2) ** 2 for a, b in ((2, 3), (9, 11))]
+    assert 0.6 < rel[1] / rel[0] < 1.6          # sigma_r / r^2 is the same near and far
 
 
 def test_rocks_cast_shadows_and_show_in_the_dem(terrain):
@@ -59,10 +62,9 @@ def test_rocks_cast_shadows_and_show_in_the_dem(terrain):
     g = dem.height_map(pts)
     rx, ry, rr = ROCKS[0]
     row, col = int((15 - ry) / 0.02), int((rx + 15) / 0.02)
-    top = np.nanmax(g[row - 10:row + 10, col - 30:col])  # the face the camera sees
-    ground = float(h(np.array([0.0]), np.array([0.0]))[0])
-    assert top == pytest.approx(rr + h(np.array([rx]), np.array([ry]))[0] - rr - ground + rr,
-                                abs=0.05)
+    top = np.nanmax(g[row - 10:row + 10, col - 20:col + 3])  # the top and the near face
+    want = float(h(np.array([rx]), np.array([ry]))[0] - h(np.array([0.0]), np.array([0.0]))[0])
+    assert top == pytest.approx(want, abs=0.03)
     assert inten[(np.hypot(x - rx, y - ry) < rr * 0.5)].mean() > 0.7  # bright rock
 
 

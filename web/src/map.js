@@ -56,12 +56,9 @@ export function createMap({ target, extent, fullResolution }) {
     center: [(extent[0] + extent[2]) / 2, (extent[1] + extent[3]) / 2],
     resolution: fullResolution,
     minResolution: fullResolution / MAX_ZOOM_FACTOR,
-    maxResolution: Math.max(span / 64, fullResolution * 16),
+    maxResolution: Math.max(span / 32, fullResolution * 100),
     constrainResolution: false,
     smoothResolutionConstraint: false,
-    showFullExtent: true,
-    // the centre may leave the site by two site widths, no further
-    extent: [extent[0] - 2 * span, extent[1] - 2 * span, extent[2] + 2 * span, extent[3] + 2 * span],
   });
   const dragZoom = new DragZoom({ condition: rightButton, duration: 150, className: 'rm-dragzoom' });
   const map = new Map({

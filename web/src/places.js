@@ -65,7 +65,7 @@ export function placesLayer(places) {
     source: new VectorSource({ features }),
     style: placeStyle,
     zIndex: PLACES_Z,
-    declutter: false,
+    declutter: true,
     properties: { id: 'places', name: 'Place names' },
   });
 }

@@ -6,6 +6,9 @@ paths, :mod:`.site` builds a project folder from them (``rovermap demo``).
 
 from __future__ import annotations
 
+from .site import build_demo, build_navcam, traverse_stats, truth
 from .terrain import Terrain
+from .traverse import DemoTraverse, drive_errors, generate_traverse
 
-__all__ = ["Terrain"]
+__all__ = ["DemoTraverse", "Terrain", "build_demo", "build_navcam", "drive_errors",
+           "generate_traverse", "traverse_stats", "truth"]

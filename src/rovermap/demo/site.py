@@ -16,6 +16,7 @@ in 1024-pixel windows so a gigapixel basemap never sits in memory.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -27,7 +28,7 @@ from typing import Any
 import numpy as np
 import rasterio
 from rasterio.crs import CRS
-from rasterio.transform import from_origin
+from rasterio.transform import Affine
 from rasterio.windows import Window
 from scipy import ndimage
 from tqdm import tqdm
@@ -37,7 +38,7 @@ from ..errors import DiskSpaceError, InputError, NotFoundError
 from ..models import Place, Traverse
 from ..project import Project
 from ..types import FloatArray
-from .terrain import Terrain, hash_uniform
+from .terrain import Terrain
 from .traverse import DemoTraverse, generate_traverse
 
 DEMO_LAT, DEMO_LON = -1.9462, 354.4734
@@ -72,9 +73,9 @@ def hillshade(z: FloatArray, res: float, azimuth_deg: float = SUN_AZIMUTH,
     >>> flat = np.zeros((5, 5))
     >>> hillshade(flat, 1.0).round(6).tolist()[0]
     [1.0, 1.0, 1.0]
-    >>> ramp = np.tile(np.arange(5.0), (5, 1))   # rising to the east: faces away from a W sun
-    >>> bool(hillshade(ramp, 1.0)[1, 1] < 1.0)
-    True
+    >>> ramp = np.tile(np.arange(5.0), (5, 1))   # rising to the east: it faces the W sun
+    >>> bool(hillshade(ramp, 1.0)[1, 1] > 1.0), bool(hillshade(-ramp, 1.0)[1, 1] < 1.0)
+    (True, True)
     """
     dzdx = (z[1:-1, 2:] - z[1:-1, :-2]) / (2 * res)
     dzdy = (z[:-2, 1:-1] - z[2:, 1:-1]) / (2 * res)  # row 0 north: y decreases with row
@@ -89,22 +90,19 @@ def render_block(terrain: Terrain, x0: float, y0: float, res: float, rows: int, 
     """The synthetic orbital image (uint8) of a block whose top-left corner is (x0, y0).
 
     ``DN = 255 (albedo * shade - 0.08) / 0.62`` with a point-spread blur (Gaussian, 0.5 px)
-    and ~1.5 DN of noise, hashed from the pixel's global position so blocks join seamlessly.
+    and 1.5 DN of white noise seeded by ``(terrain seed, noise_key)``.  The sub-pixel
+    roughness is left out (it would only alias); rocks stay (larger ones span pixels).
     """
     b = 3
     xs = x0 + (np.arange(-b, cols + b) + 0.5) * res
     ys = y0 - (np.arange(-b, rows + b) + 0.5) * res
     gx, gy = np.meshgrid(xs, ys)
-    z, alb = terrain.sample(gx, gy)
+    z, alb = terrain.sample(gx, gy, fine=False)
     shade = hillshade(z, res)
     v = alb[1:-1, 1:-1] * shade
     v = ndimage.gaussian_filter(v, 0.5, mode="nearest")[b - 1:-(b - 1), b - 1:-(b - 1)]
-    ci = np.round((xs[b:-b] / res) - 0.5).astype(np.int64)
-    ri = np.round((ys[b:-b] / res) - 0.5).astype(np.int64)
-    u = hash_uniform(terrain.seed, 77, *noise_key, ri[:, None], ci[None, :])
-    u2 = hash_uniform(terrain.seed, 78, *noise_key, ri[:, None], ci[None, :])
-    noise = np.sqrt(-2 * np.log(1 - u)) * np.cos(2 * np.pi * u2) * 1.5
-    dn = 255.0 * (v - 0.08) / 0.62 + noise
+    rng = np.random.default_rng([terrain.seed, 77, *noise_key])
+    dn = 255.0 * (v - 0.08) / 0.62 + rng.normal(0.0, 1.5, v.shape)
     return np.clip(np.round(dn), 0, 255).astype(np.uint8)
 
 
@@ -113,7 +111,7 @@ def _profile(site: SiteFrame, width: int, height: int, res: float, dtype: str) -
     return {
         "driver": "GTiff", "width": width, "height": height, "count": 1, "dtype": dtype,
         "crs": CRS.from_wkt(site.crs_wkt),
-        "transform": from_origin(e0 - width * res / 2, n0 + height * res / 2, res, res),
+        "transform": Affine(res, 0.0, e0 - width * res / 2, 0.0, -res, n0 + height * res / 2),
         "tiled": True, "blockxsize": 512, "blockysize": 512, "compress": "deflate",
         "predictor": 2 if dtype == "uint8" else 3, "BIGTIFF": "IF_SAFER",
     }
@@ -143,7 +141,7 @@ def write_basemap(terrain: Terrain, site: SiteFrame, path: Path, size: int, *,
         with rasterio.open(tmp, "w", **_profile(site, size, size, PIXEL_M, "uint8")) as ds:
             for r, c, h, w in tqdm(wins, desc="basemap", unit="block", disable=not progress):
                 img = render_block(terrain, -half + c * PIXEL_M, half - r * PIXEL_M, PIXEL_M,
-                                   h, w)
+                                   h, w, noise_key=(r, c))
                 ds.write(img, 1, window=Window(c, r, w, h))
         os.replace(tmp, path)
     finally:
@@ -154,7 +152,7 @@ def write_basemap(terrain: Terrain, site: SiteFrame, path: Path, size: int, *,
 def write_dem(terrain: Terrain, site: SiteFrame, path: Path, size: int, *,
               progress: bool = True) -> Path:
     """The ground-truth orbital DEM (float32, 1 m, rocks left out) over the basemap."""
-    n = max(1, int(round(size * PIXEL_M / DEM_M)))
+    n = max(1, round(size * PIXEL_M / DEM_M))
     _check_disk(path, n * n * 4 + (1 << 20))
     tmp = path.with_name(f".{path.name}.tmp")
     half = n * DEM_M / 2
@@ -291,51 +289,97 @@ def truth(project_root: str | os.PathLike[str]) -> dict[str, np.ndarray]:
 
 
 # -- Navcam point clouds ------------------------------------------------------------------------
+_WORKER_TERRAIN: dict[tuple[int, float], Terrain] = {}
+
+
+def _terrain_for(seed: int, extent: float) -> Terrain:
+    key = (int(seed), float(extent))
+    if key not in _WORKER_TERRAIN:
+        _WORKER_TERRAIN.clear()
+        _WORKER_TERRAIN[key] = Terrain(seed, extent)
+    return _WORKER_TERRAIN[key]
+
+
+def _navcam_job(job: dict[str, Any]) -> dict[str, Any]:
+    """Synthesise one location's cloud (truth) and build its products (reported position)."""
+    from ..navcam.products import build_location
+    from ..navcam.synth import synthesize_cloud
+
+    terrain = job.get("terrain") or _terrain_for(job["seed"], job["extent"])
+    f = Path(job["file"])
+    pts, inten = synthesize_cloud(terrain.height, terrain.albedo, job["true_xy"],
+                                  job["heading"], seed=job["cloud_seed"],
+                                  size_px=job["size_px"], azimuth_range=job["azimuth"])
+    tmp = f.with_name(f".{f.stem}.tmp.npz")
+    np.savez(tmp, points=pts, intensity=inten)
+    os.replace(tmp, f)
+    return build_location(job["root"], job["point"], [f], site=job["site"],
+                          position=job["position"], site_drive=job["site_drive"])
+
+
 def build_navcam(project: Project, terrain: Terrain, truth: dict[str, np.ndarray], *,
-                 seed: int = 0, progress: bool = True, size_px: int = 384) -> int:
+                 seed: int = 0, progress: bool = True, size_px: int = 384,
+                 limit: int | None = None, workers: int | None = None) -> int:
     """Synthesise each Navcam location's point cloud at its TRUE position and import it.
 
     The cloud is made by :func:`rovermap.navcam.synth.synthesize_cloud` from the ground truth
     at the true position and heading (with the location's mosaic azimuth range), saved as
     ``DATA/demo/clouds/<P>.npz``, then built into the location's DEM/overhead/pyramid by
     :func:`rovermap.navcam.products.build_location` at the *reported* position, so the mosaic
-    visibly misses the basemap's features until the location is corrected.  Returns the
-    number of locations built; 0 (with a message) when rovermap.navcam is not available.
+    visibly misses the basemap's features until the location is corrected.  Locations run in
+    ``workers`` processes (default: one per CPU; 1 = in this process).  Returns the number of
+    locations built (the first ``limit`` only, if given); 0 (with a message) when
+    rovermap.navcam is not available.
     """
     try:
-        from ..navcam.products import build_location, is_done, register
-        from ..navcam.synth import synthesize_cloud
+        from ..navcam.products import is_done, register
     except ImportError as exc:
         tqdm.write(f"rovermap demo: Navcam mosaics skipped ({exc}); the site has no mosaics")
         return 0
     site = project.require_site()
     clouds = demo_dir(project.root) / "clouds"
     clouds.mkdir(parents=True, exist_ok=True)
-    nav = truth["navcam_idx"]
+    nav = truth["navcam_idx"][:limit]
     trav = project.traverse()
     if trav is None:
         raise NotFoundError(f"{project.root}: the demo has no traverse yet")
+    jobs = []
     built = 0
-    for k, i in enumerate(tqdm(nav.tolist(), desc="navcam", unit="loc", disable=not progress)):
+    for k, i in enumerate(nav.tolist()):
         f = clouds / f"{i}.npz"
         if f.exists() and is_done(project.root, i, [f]):
             built += 1
             continue
         hd = float(truth["true_heading"][i])
         a0, a1 = (float(v) for v in truth["azimuth"][k])
-        az = None if a1 - a0 >= 360 else (a0 - hd, a1 - hd)
-        x, y = (float(v) for v in truth["true_xy"][i])
-        pts, inten = synthesize_cloud(terrain.height, terrain.albedo, (x, y), hd,
-                                      seed=seed * 1_000_003 + i, size_px=size_px,
-                                      azimuth_range=az)
-        tmp = f.with_name(f".{i}.tmp.npz")
-        np.savez(tmp, points=pts, intensity=inten)
-        os.replace(tmp, f)
-        prod = build_location(project.root, i, [f], site=site.to_dict(),
-                              position=(float(trav.xy[i, 0]), float(trav.xy[i, 1])),
-                              site_drive=(int(trav.site[i]), int(trav.drive[i])))
-        register(project, prod)
-        built += 1
+        jobs.append({
+            "root": str(project.root), "point": i, "file": str(f), "site": site.to_dict(),
+            "true_xy": (float(truth["true_xy"][i, 0]), float(truth["true_xy"][i, 1])),
+            "position": (float(trav.xy[i, 0]), float(trav.xy[i, 1])),
+            "site_drive": (int(trav.site[i]), int(trav.drive[i])), "heading": hd,
+            "azimuth": None if a1 - a0 >= 360 else (a0 - hd, a1 - hd),
+            "cloud_seed": seed * 1_000_003 + i, "size_px": size_px, "seed": terrain.seed,
+            "extent": terrain.extent_m})
+    nw = max(1, min(workers or os.cpu_count() or 1, len(jobs)))
+    bar = tqdm(total=len(jobs), desc="navcam", unit="loc", disable=not progress)
+    try:
+        if nw == 1:
+            for job in jobs:
+                register(project, _navcam_job({**job, "terrain": terrain}))
+                built += 1
+                bar.update()
+        else:
+            import multiprocessing as mp
+            from concurrent.futures import ProcessPoolExecutor, as_completed
+
+            with ProcessPoolExecutor(nw, mp_context=mp.get_context("spawn")) as ex:
+                futs = [ex.submit(_navcam_job, job) for job in jobs]
+                for fut in as_completed(futs):
+                    register(project, fut.result())
+                    built += 1
+                    bar.update()
+    finally:
+        bar.close()
     return built
 
 
@@ -361,10 +405,8 @@ def _clear(project: Project, meta: dict[str, Any] | None) -> None:
         except NotFoundError:
             pass
     for m in project.mosaics():
-        try:
+        with contextlib.suppress(NotFoundError):
             project.remove_layer(m["layer_id"])
-        except NotFoundError:
-            pass
         shutil.rmtree(project.tiles_dir / m["layer_id"], ignore_errors=True)
         shutil.rmtree(project.navcam_dir / str(m["point"]), ignore_errors=True)
     with project.transaction() as db:
@@ -376,13 +418,14 @@ def _clear(project: Project, meta: dict[str, Any] | None) -> None:
 
 def build_demo(root: str | os.PathLike[str], *, size: int = 8192, seed: int = 0,
                long: bool = False, dense: bool = False, progress: bool = True,
-               rebuild: bool = False) -> Project:
+               rebuild: bool = False, navcam: bool | int = True) -> Project:
     """Build (or bring up to date) the demo site in the project folder ``root``.
 
     Steps, each skipped when the meta ``demo`` records it done with the same parameters:
     basemap GeoTIFF, DEM GeoTIFF, their tile pyramids (when :mod:`rovermap.pyramid` is
     available), places + traverse + truth + location metadata, Navcam mosaics (when
-    :mod:`rovermap.navcam` is available).  ``rebuild`` starts from scratch.
+    :mod:`rovermap.navcam` is available; ``navcam=False`` leaves them out, an integer builds
+    only that many, for tests).  ``rebuild`` starts from scratch.
     """
     if not (MIN_SIZE <= int(size) <= MAX_SIZE):
         raise InputError(f"--size must be between {MIN_SIZE} and {MAX_SIZE} pixels, got {size}")
@@ -398,9 +441,14 @@ def build_demo(root: str | os.PathLike[str], *, size: int = 8192, seed: int = 0,
     state: dict[str, Any] = meta or {"params": params, "steps": {}, "layers": {}, "timing": {}}
     steps, timing = state["steps"], state["timing"]
 
+    cpu = [time.process_time()]
+
     def done(step: str, seconds: float) -> None:
         steps[step] = True
         timing[step] = round(seconds, 2)
+        now = time.process_time()
+        timing[f"{step}_cpu"] = round(now - cpu[0], 2)  # CPU seconds, all threads
+        cpu[0] = now
         project.set_meta("demo", state)
 
     site = SiteFrame.from_reference(DEMO_LAT, DEMO_LON)
@@ -413,14 +461,17 @@ def build_demo(root: str | os.PathLike[str], *, size: int = 8192, seed: int = 0,
     basemap, dem = out / "basemap.tif", out / "dem.tif"
     if not (steps.get("basemap") and basemap.exists()):
         t = time.perf_counter()
+        cpu[0] = time.process_time()
         write_basemap(terrain, site, basemap, size, progress=progress)
         done("basemap", time.perf_counter() - t)
     if not (steps.get("dem") and dem.exists()):
         t = time.perf_counter()
+        cpu[0] = time.process_time()
         write_dem(terrain, site, dem, size, progress=progress)
         done("dem", time.perf_counter() - t)
     if not steps.get("pyramid"):
         t = time.perf_counter()
+        cpu[0] = time.process_time()
         try:
             from ..pyramid import add_image_layer
         except ImportError as exc:
@@ -436,6 +487,7 @@ def build_demo(root: str | os.PathLike[str], *, size: int = 8192, seed: int = 0,
             done("pyramid", time.perf_counter() - t)
     if not steps.get("traverse") or not (out / "truth.npz").exists():
         t = time.perf_counter()
+        cpu[0] = time.process_time()
         with project.transaction() as db:
             for table in ("places", "location_meta", "events"):
                 db.execute(f"DELETE FROM {table}")
@@ -454,10 +506,13 @@ def build_demo(root: str | os.PathLike[str], *, size: int = 8192, seed: int = 0,
         state["traverse"] = traverse_stats(trav.true_xy, trav.reported_xy, trav.navcam_idx,
                                            trav.drive_index)
         done("traverse", time.perf_counter() - t)
-    if not steps.get("navcam"):
+    if navcam is not False and not steps.get("navcam"):
         t = time.perf_counter()
-        n = build_navcam(project, terrain, truth(project.root), seed=seed, progress=progress)
-        if n:
+        cpu[0] = time.process_time()
+        limit = None if navcam is True else int(navcam)
+        n = build_navcam(project, terrain, truth(project.root), seed=seed, progress=progress,
+                         limit=limit)
+        if n and limit is None:
             done("navcam", time.perf_counter() - t)
     state["complete"] = all(steps.get(k) for k in
                             ("basemap", "dem", "pyramid", "traverse", "navcam"))

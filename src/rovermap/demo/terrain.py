@@ -45,8 +45,8 @@ from __future__ import annotations
 
 import math
 import os
-from concurrent.futures import ThreadPoolExecutor
 from collections.abc import Iterable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
@@ -267,8 +267,8 @@ class DiskIndex:
             return
         self.x0 = float((cx - radius).min()) - cell
         self.y0 = float((cy - radius).min()) - cell
-        self.nx = int(math.ceil((float((cx + radius).max()) - self.x0) / cell)) + 2
-        self.ny = int(math.ceil((float((cy + radius).max()) - self.y0) / cell)) + 2
+        self.nx = math.ceil((float((cx + radius).max()) - self.x0) / cell) + 2
+        self.ny = math.ceil((float((cy + radius).max()) - self.y0) / cell) + 2
         ia = np.floor((cx - radius - self.x0) / cell).astype(np.int64)
         ib = np.floor((cx + radius - self.x0) / cell).astype(np.int64)
         ja = np.floor((cy - radius - self.y0) / cell).astype(np.int64)
@@ -354,7 +354,7 @@ class Terrain:
         ], axis=-1)
         pf = 512
         fine = np.stack([
-            fractal_band(rng, pf, FINE_M, 0.06, 0.5, band_rms(0.06, 0.5)),
+            fractal_band(rng, pf, FINE_M, 0.06, 0.5, 0.6 * band_rms(0.06, 0.5)),
             fractal_band(rng, pf, FINE_M, 0.06, 0.5, 1.0, hurst=0.2),
         ])
         self._ch = _Channels(coarse, -period / 2, dx, medium, fine)
@@ -480,7 +480,7 @@ class Terrain:
         dia = dmin * (1 - uu[1] * (1 - (dmin / dmax) ** alpha)) ** (-1 / alpha)
         a = dia / 2
         b = a * (0.6 + 0.4 * uu[2])
-        h = a * (0.35 + 0.5 * uu[3])
+        h = a * (0.5 + 0.4 * uu[3])
         ang = np.pi * uu[4]
         margin = a + 0.01
         span = np.maximum(cell - 2 * margin, 0.0)
@@ -602,9 +602,10 @@ class Terrain:
         return ((a00 + (a10 - a00) * fu2) * (1 - fv2) + (a01 + (a11 - a01) * fu2) * fv2).T
 
     def _sample_flat(self, x: FloatArray, y: FloatArray, rocks: bool, ripples: bool,
-                     want_albedo: bool) -> tuple[FloatArray, FloatArray | None]:
+                     want_albedo: bool, fine: bool = True
+                     ) -> tuple[FloatArray, FloatArray | None]:
         sm = self._smooth_channels(x, y)
-        fn = self._fine(x, y)
+        fn = self._fine(x, y) if fine else np.zeros((2, x.size))
         zc, floor, outcrop = self._crater_terms(x, y)
         z = sm[0] + fn[0] + zc
         crest = None
@@ -633,17 +634,22 @@ class Terrain:
             alb = np.clip(a, 0.0, 1.0)
         return z, alb
 
-    def sample(self, x: Any, y: Any, *, rocks: bool = True, ripples: bool = True
-               ) -> tuple[FloatArray, FloatArray]:
-        """Height (m) and albedo in [0, 1] at site points (any shape), in blocks of CHUNK."""
-        return self._evaluate(x, y, rocks, ripples, True)  # type: ignore[return-value]
+    def sample(self, x: Any, y: Any, *, rocks: bool = True, ripples: bool = True,
+               fine: bool = True) -> tuple[FloatArray, FloatArray]:
+        """Height (m) and albedo in [0, 1] at site points (any shape), in blocks of CHUNK.
 
-    def height(self, x: Any, y: Any, *, rocks: bool = True, ripples: bool = True) -> FloatArray:
-        """Height (m, z up) at site points (any shape); rocks/ripples can be left out."""
-        return self._evaluate(x, y, rocks, ripples, False)[0]
+        ``rocks``, ``ripples`` and ``fine`` (the sub-decimetre roughness, which only aliases
+        into noise when sampled coarser than ~5 cm) can be left out.
+        """
+        return self._evaluate(x, y, rocks, ripples, True, fine)  # type: ignore[return-value]
 
-    def _evaluate(self, x: Any, y: Any, rocks: bool, ripples: bool, want_albedo: bool
-                  ) -> tuple[FloatArray, FloatArray | None]:
+    def height(self, x: Any, y: Any, *, rocks: bool = True, ripples: bool = True,
+               fine: bool = True) -> FloatArray:
+        """Height (m, z up) at site points (any shape); components can be left out."""
+        return self._evaluate(x, y, rocks, ripples, False, fine)[0]
+
+    def _evaluate(self, x: Any, y: Any, rocks: bool, ripples: bool, want_albedo: bool,
+                  fine: bool = True) -> tuple[FloatArray, FloatArray | None]:
         xa, ya = np.broadcast_arrays(np.asarray(x, dtype=np.float64),
                                      np.asarray(y, dtype=np.float64))
         shape = xa.shape
@@ -652,7 +658,7 @@ class Terrain:
         a = np.empty(xf.size) if want_albedo else None
 
         def run(s: slice) -> None:
-            zz, aa = self._sample_flat(xf[s], yf[s], rocks, ripples, want_albedo)
+            zz, aa = self._sample_flat(xf[s], yf[s], rocks, ripples, want_albedo, fine)
             z[s] = zz
             if a is not None:
                 a[s] = aa
@@ -672,7 +678,7 @@ class Terrain:
 
     def crater_at(self, x: float, y: float, *, min_diameter: float = 0.0) -> int | None:
         """Index of a crater whose rim encloses (x, y) (the largest), or None."""
-        p, c = self._crater_index.pairs(np.array([x], float), np.array([y], float))
+        _, c = self._crater_index.pairs(np.array([x], float), np.array([y], float))
         c = c[self.crater_d[c] >= min_diameter]
         r = np.hypot(self.crater_x[c] - x, self.crater_y[c] - y)
         c = c[r < self.crater_d[c] / 2]

@@ -102,7 +102,7 @@ def drive_errors(true_xy: FloatArray, reported_xy: FloatArray, drive_index: np.n
     >>> length.round(3).tolist(), err.round(3).tolist()
     ([20.0], [0.1])
     """
-    ids, first = np.unique(drive_index, return_index=True)
+    _, first = np.unique(drive_index, return_index=True)
     last = np.append(first[1:] - 1, drive_index.size - 1)
     start = np.maximum(first - 1, 0)
     seg = np.r_[0.0, np.hypot(*np.diff(reported_xy, axis=0).T)]
@@ -237,11 +237,11 @@ def generate_traverse(terrain: Terrain, *, seed: int = 0, long: bool = False,
     rx, ry = tx, ty
     theta = math.radians(100.0)
     eps = math.radians(rng.normal(0, 1.0))
-    T: list[tuple[float, float]] = [(tx, ty)]
-    R: list[tuple[float, float]] = [(rx, ry)]
-    TH: list[float] = [theta]
-    EPS: list[float] = [eps]
-    DI: list[int] = [-1]
+    tru: list[tuple[float, float]] = [(tx, ty)]
+    rep: list[tuple[float, float]] = [(rx, ry)]
+    ths: list[float] = [theta]
+    epss: list[float] = [eps]
+    dix: list[int] = [-1]
     ends: list[int] = []
     end_dense: list[bool] = []
     end_dir: list[float] = []
@@ -277,7 +277,7 @@ def generate_traverse(terrain: Terrain, *, seed: int = 0, long: bool = False,
             return n_dense >= DENSE_NAVCAM
         if leg.goals:
             return gi >= len(leg.goals)
-        return len(T) >= LONG_POINTS and len(ends) >= LONG_NAVCAM
+        return len(tru) >= LONG_POINTS and len(ends) >= LONG_NAVCAM
 
     for leg in legs:
         plan.disabled = {leg.crater} if leg.crater is not None else set()
@@ -314,7 +314,7 @@ def generate_traverse(terrain: Terrain, *, seed: int = 0, long: bool = False,
             want = math.atan2(goal[0] - tx, goal[1] - ty)
             if abs(_wrap(want - theta)) > math.radians(60):
                 theta = want + rng.normal(0, 0.1)
-            nsteps = max(2, int(round(length / c)))
+            nsteps = max(2, round(length / c))
             for _ in range(nsteps):
                 gx, gy = goal[0] - tx, goal[1] - ty
                 gn = math.hypot(gx, gy) or 1.0
@@ -345,13 +345,13 @@ def generate_traverse(terrain: Terrain, *, seed: int = 0, long: bool = False,
                 rx += c * math.sin(theta + eps)
                 ry += c * math.cos(theta + eps)
                 tx, ty = nx, ny
-                T.append((tx, ty))
-                R.append((rx, ry))
-                TH.append(theta)
-                EPS.append(eps)
-                DI.append(d)
+                tru.append((tx, ty))
+                rep.append((rx, ry))
+                ths.append(theta)
+                epss.append(eps)
+                dix.append(d)
                 budget += c
-            if DI[-1] != d:  # no step was possible: the drive is abandoned
+            if dix[-1] != d:  # no step was possible: the drive is abandoned
                 slips.pop()
                 odos.pop()
                 gi += 1
@@ -360,10 +360,10 @@ def generate_traverse(terrain: Terrain, *, seed: int = 0, long: bool = False,
                     break
                 goal = leg.goals[gi] if leg.goals else random_goal(leg.box)
                 continue
-            ends.append(len(T) - 1)
+            ends.append(len(tru) - 1)
             drives_in_site += 1
             if drives_in_site >= next_site:  # a new site: sun finding resets the heading
-                breaks.append(len(T) - 1)
+                breaks.append(len(tru) - 1)
                 drives_in_site = 0
                 next_site = int(rng.integers(3, 7))
                 eps = math.radians(rng.normal(0.0, 1.5))
@@ -372,8 +372,8 @@ def generate_traverse(terrain: Terrain, *, seed: int = 0, long: bool = False,
             n_dense += int(end_dense[-1])
             bar.update(nsteps)
     bar.close()
-    return _finish(terrain, rng, np.array(T), np.array(R), np.array(TH), np.array(EPS),
-                   np.array(DI), np.array(ends), np.array(breaks, np.int64),
+    return _finish(terrain, rng, np.array(tru), np.array(rep), np.array(ths), np.array(epss),
+                   np.array(dix), np.array(ends), np.array(breaks, np.int64),
                    np.array(end_dense, bool), np.array(end_dir),
                    np.array(slips), np.array(odos), box, vic)
 
@@ -390,19 +390,20 @@ def _slope(terrain: Terrain, x: float, y: float) -> float:
     return math.hypot((z[0] - z[1]) / (2 * h), (z[2] - z[3]) / (2 * h))
 
 
-def _finish(terrain: Terrain, rng: np.random.Generator, T: FloatArray, R: FloatArray,
-            TH: FloatArray, EPS: FloatArray, DI: np.ndarray, ends: np.ndarray, breaks: np.ndarray,
+def _finish(terrain: Terrain, rng: np.random.Generator, tru: FloatArray, rep: FloatArray,
+            ths: FloatArray, epss: FloatArray, dix: np.ndarray, ends: np.ndarray,
+            breaks: np.ndarray,
             end_dense: np.ndarray, end_dir: FloatArray, slips: FloatArray, odos: FloatArray,
             box: tuple[float, float, float, float] | None, vic: int | None) -> DemoTraverse:
-    n = T.shape[0]
-    DI = DI.copy()
-    DI[0] = 0
+    n = tru.shape[0]
+    dix = dix.copy()
+    dix[0] = 0
     # -- MER numbering: sol per drive, site every few drives, drive counter per point -------
-    ndrv = int(DI.max()) + 1
+    ndrv = int(dix.max()) + 1
     gaps = rng.choice([0, 1, 2, 3, 4, 6], size=ndrv, p=[0.12, 0.6, 0.15, 0.06, 0.04, 0.03])
     gaps[0] = 0
     drive_sol = 7 + np.cumsum(gaps)
-    sol = drive_sol[DI]
+    sol = drive_sol[dix]
     # the drive counter advances 1-4 per point and restarts at 0 with each new site
     brk = np.zeros(n, bool)
     brk[breaks] = True
@@ -421,20 +422,21 @@ def _finish(terrain: Terrain, rng: np.random.Generator, T: FloatArray, R: FloatA
     centre = np.degrees(end_dir) % 360
     if vic is not None and m:
         c = terrain.craters
-        to_c = np.degrees(np.arctan2(c["x"][vic] - T[ends, 0], c["y"][vic] - T[ends, 1])) % 360
+        to_c = np.degrees(np.arctan2(c["x"][vic] - tru[ends, 0],
+                                     c["y"][vic] - tru[ends, 1])) % 360
         centre = np.where(end_dense, to_c + rng.normal(0, 30, m), centre)
     az = np.column_stack([(centre - width / 2) % 360, (centre - width / 2) % 360 + width])
     az[full] = (0.0, 360.0)
     tiers = rng.integers(1, 4, size=m)
     pairs[ends] = np.maximum(3, np.ceil(az[:, 1] - az[:, 0]) // 36 * tiers).astype(np.int64)
     # -- heights: truth and a reported z with a random-walk error ---------------------------
-    true_z = terrain.height(T[:, 0], T[:, 1], rocks=False)
+    true_z = terrain.height(tru[:, 0], tru[:, 1], rocks=False)
     zerr = np.cumsum(rng.normal(0, 0.01, n))
     return DemoTraverse(
-        true_xy=T, reported_xy=R, true_heading=np.degrees(TH) % 360,
-        heading=np.degrees(TH + EPS) % 360, z=true_z + zerr, true_z=true_z,
+        true_xy=tru, reported_xy=rep, true_heading=np.degrees(ths) % 360,
+        heading=np.degrees(ths + epss) % 360, z=true_z + zerr, true_z=true_z,
         sol=sol.astype(np.int64), site=site, drive=drive, pairs=pairs,
-        drive_index=DI.astype(np.int64), navcam_idx=ends.astype(np.int64), azimuth=az,
+        drive_index=dix.astype(np.int64), navcam_idx=ends.astype(np.int64), azimuth=az,
         dense=end_dense, slip=slips, odometry=odos, dense_box=box,
         info={"dense_crater": None if vic is None else "Victoria"},
     )

@@ -258,14 +258,14 @@ def locate(
         if "point" in d:
             return Dataset(path, lookup.check(int(d["point"]), what), None, options)
         if "site" in d and "drive" in d:
-            sd = (int(d["site"]), int(d["drive"]))
-            return Dataset(path, lookup.point(sd, what), sd, options)
+            side_sd = (int(d["site"]), int(d["drive"]))
+            return Dataset(path, lookup.point(side_sd, what), side_sd, options)
     if point_by_name:
         pt = name_point(path.name)
         if pt is None:
             raise InputError(f"{what}: --point-by-name but the name has no _p<INDEX> part")
         return Dataset(path, lookup.check(pt, what), None, options)
-    sd = name_site_drive(path.name)
+    sd: tuple[int, int] | None = name_site_drive(path.name)
     if sd is None and path.suffix.lower() in (".img", ".lbl"):
         from .readers import xyz_label
 
@@ -334,8 +334,8 @@ def run_batch(
     registered = {m["point"] for m in project.mosaics()}
     todo: list[tuple[int, list[Dataset]]] = []
     for point in sorted(groups):
-        files = [d.path for d in groups[point]]
-        done = None if force else is_done(project.root, point, files)
+        paths_here = [d.path for d in groups[point]]
+        done = None if force else is_done(project.root, point, paths_here)
         if done is not None:
             if point not in registered:
                 register(project, done)
@@ -345,7 +345,7 @@ def run_batch(
     if not todo:
         return res
     site_d = site.to_dict()
-    jobs = []
+    jobs: list[tuple[int, list[str], dict[str, Any]]] = []
     for point, dss in todo:
         sds = {d.site_drive for d in dss if d.site_drive is not None}
         kw = {
@@ -389,7 +389,7 @@ def _run_dask(project: Any, res: BatchResult, jobs: list[tuple[int, list[str], d
     client, cluster = _client(scheduler, max(1, workers))
     try:
         root = str(Path(project.root).resolve())
-        futs = {}
+        futs: dict[Any, tuple[int, list[str]]] = {}
         for point, files, kw in jobs:
             f = client.submit(build_location, root, point, files, **kw, pure=False,
                               key=f"navcam-{mosaic_id(point)}-{len(futs)}")

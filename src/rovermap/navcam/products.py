@@ -33,8 +33,8 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 import rasterio
+from affine import Affine
 from rasterio.enums import ColorInterp
-from rasterio.transform import from_origin
 
 from ..body import SiteFrame
 from ..dem import dem_and_overhead, hillshade
@@ -77,11 +77,11 @@ def location_position(project: Any, point: int) -> tuple[float, float]:
     if not 0 <= int(point) < len(trav):
         raise NotFoundError(f"no traverse location {point} (the traverse has {len(trav)})")
     try:
-        from ..corrections import current_positions
+        from .. import corrections
     except ImportError:  # pragma: no cover - the lead wires corrections in
-        current_positions = None
-    if current_positions is not None:
-        got = current_positions(project)
+        corrections = None  # type: ignore[assignment]
+    if corrections is not None:
+        got = corrections.current_positions(project)
         pos = np.asarray(got[0] if isinstance(got, tuple) else got, dtype=np.float64)
         if pos.shape == trav.xy.shape and np.isfinite(pos[point]).all():
             return float(pos[point, 0]), float(pos[point, 1])
@@ -91,14 +91,14 @@ def location_position(project: Any, point: int) -> tuple[float, float]:
 # -- GeoTIFF writers ----------------------------------------------------------------------------
 def _transform(site: SiteFrame, x0: float, y0: float, size_m: float, cell_m: float) -> Any:
     e, n = site.to_projected(x0 - size_m / 2, y0 + size_m / 2)
-    return from_origin(float(e), float(n), cell_m, cell_m)
+    return Affine(cell_m, 0.0, float(e), 0.0, -cell_m, float(n))  # north-up, square cells
 
 
 def _atomic_tif(path: Path, profile: dict[str, Any], bands: npt.NDArray[Any],
                 colorinterp: Sequence[ColorInterp] | None = None) -> None:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp = path.with_name(f".{path.name}.{_tag()}.tmp")
     try:
         with rasterio.open(tmp, "w", **profile) as ds:
             ds.write(bands)
@@ -192,13 +192,41 @@ def is_done(
     return dict(prod)
 
 
+def _tag() -> str:
+    return f"{os.getpid()}-{os.urandom(3).hex()}"
+
+
+def _clean_dead(folder: Path, prefix: str) -> None:
+    """Remove ``<prefix><pid>-...`` temporaries left in ``folder`` by processes now gone."""
+    if not folder.is_dir():
+        return
+    for entry in folder.iterdir():
+        if not entry.name.startswith(prefix):
+            continue
+        pid = entry.name[len(prefix):].split("-", 1)[0].split(".", 1)[0]
+        if not pid.isdigit() or int(pid) == os.getpid():
+            continue
+        try:
+            os.kill(int(pid), 0)
+            continue  # still running
+        except ProcessLookupError:
+            pass
+        except PermissionError:
+            continue
+        if entry.is_dir():
+            shutil.rmtree(entry, ignore_errors=True)
+        else:
+            entry.unlink(missing_ok=True)
+
+
 def _build_tiles(root: Path, point: int, overhead: Path, site: SiteFrame) -> dict[str, Any]:
     """The overhead image's pyramid in ``tiles/mosaic-<point>/`` (kind mosaic, relative)."""
     from ..pyramid import build_pyramid
 
     final = Path(root) / "tiles" / mosaic_id(point)
-    build = final.with_name(f".{final.name}.build-{os.getpid()}")
-    shutil.rmtree(build, ignore_errors=True)
+    for kind in ("build", "old"):
+        _clean_dead(final.parent, f".{final.name}.{kind}-")
+    build = final.with_name(f".{final.name}.build-{_tag()}")
     try:
         info = build_pyramid(overhead, build, fmt="webp", site=site, pixel_size=IMAGE_CELL_M,
                              origin=(-SIZE_M / 2, SIZE_M / 2), progress=False)
@@ -209,7 +237,7 @@ def _build_tiles(root: Path, point: int, overhead: Path, site: SiteFrame) -> dic
         os.replace(tmp, build / "pyramid.json")
         old = None
         if final.exists():
-            old = final.with_name(f".{final.name}.old-{os.getpid()}")
+            old = final.with_name(f".{final.name}.old-{_tag()}")
             os.rename(final, old)
         os.rename(build, final)
         if old is not None:
@@ -263,6 +291,8 @@ def build_location(
                          f"the rover (are the points rover-relative metres?)")
     out = product_dir(root, point)
     out.mkdir(parents=True, exist_ok=True)
+    for name in ("dem.tif", "overhead.tif", "hillshade.tif"):
+        _clean_dead(out, f".{name}.")
     (out / "product.json").unlink(missing_ok=True)  # not done until rewritten
     x0, y0 = position
     write_dem_tif(out / "dem.tif", dem, sf, x0, y0)

@@ -218,7 +218,8 @@ def hemisphere_rocks(
 
     ``rocks`` is ``(k, 3)`` ``(x, y, radius)`` in site metres.  Returns ``(height, albedo)``:
     the height is the plane plus ``sqrt(R^2 - d^2)`` inside each rock (the highest rock wins);
-    the albedo is 0.35 on the ground and 0.8 on rocks.
+    the albedo is 0.35 on the ground and 0.8 on rocks.  Each rock only looks at the points
+    within its x range (one sort of the x coordinates per call).
 
     Examples
     --------
@@ -230,11 +231,20 @@ def hemisphere_rocks(
     sx, sy = slope
 
     def _rock(x: npt.NDArray[np.float64], y: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
-        bump = np.zeros(np.shape(x))
+        xf, yf = np.ravel(x), np.ravel(y)
+        bump = np.zeros(xf.shape)
+        if len(rk) == 0 or xf.size == 0:
+            return bump.reshape(np.shape(x))
+        order = np.argsort(xf, kind="stable")  # each rock touches a contiguous run of x
+        xs = xf[order]
         for rx, ry, rr in rk:
-            d2 = (x - rx) ** 2 + (y - ry) ** 2
-            np.maximum(bump, np.sqrt(np.maximum(rr * rr - d2, 0.0)), out=bump)
-        return bump
+            a, b = np.searchsorted(xs, [rx - rr, rx + rr])
+            if a == b:
+                continue
+            idx = order[a:b]
+            d2 = (xf[idx] - rx) ** 2 + (yf[idx] - ry) ** 2
+            bump[idx] = np.maximum(bump[idx], np.sqrt(np.maximum(rr * rr - d2, 0.0)))
+        return bump.reshape(np.shape(x))
 
     def height(x: Any, y: Any) -> npt.NDArray[np.float64]:
         x, y = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)

@@ -191,6 +191,7 @@ class MaskStore:
         self._lru: OrderedDict[Path, MosaicMasks] = OrderedDict()
         self.loads = 0
         self.builds = 0
+        self.missing: set[Path] = set()
 
     def masks(self, pyramid_dir: Path) -> MosaicMasks:
         m = self._lru.get(pyramid_dir)
@@ -223,9 +224,15 @@ class MaskStore:
 
     def tile(self, mosaic: PlacedMosaic, z: int, x: int, y: int
              ) -> tuple[BoolArray, BoolArray] | None:
-        if mosaic.pyramid_dir is None:
+        """The tile's ``(may, sure)`` masks; None when it has no data, no file, or its mosaic
+        has no complete pyramid yet (counted in :attr:`missing`; a client would get 404s)."""
+        d = mosaic.pyramid_dir
+        if d is None:
             raise InputError(f"mosaic {mosaic.point} has no pyramid folder")
-        return self.masks(mosaic.pyramid_dir).tile(z, x, y)
+        if d not in self._lru and not (d / "pyramid.json").exists():
+            self.missing.add(d)
+            return None
+        return self.masks(d).tile(z, x, y)
 
     def exists(self, mosaic: PlacedMosaic, z: int, x: int, y: int) -> bool:
         if mosaic.pyramid_dir is None:

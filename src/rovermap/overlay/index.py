@@ -25,6 +25,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from typing import Any, Literal
 
@@ -122,7 +123,7 @@ class PlacedMosaic:
     def max_zoom(self) -> int:
         return int(self.info["max_zoom"])
 
-    @property
+    @cached_property
     def bounds(self) -> Bounds:
         return placed_bounds(self.info, self.position)
 
@@ -132,6 +133,7 @@ class PlacedMosaic:
     def tile_bounds(self, mz: int, mx: int, my: int) -> Bounds:
         return mosaic_tile_bounds(self.info, self.position, mz, mx, my)
 
+    @cached_property
     def signature(self) -> tuple[Any, ...]:
         """What a cached plan depends on for this mosaic."""
         return (self.point, self.layer_id, self.draw_order,

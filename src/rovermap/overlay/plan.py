@@ -132,7 +132,10 @@ def _raw_positions(positions: PositionsLike, points: Sequence[int]) -> tuple[Any
 def _position(p: Any) -> tuple[float, float] | None:
     if p is None:
         return None
-    x, y = float(p[0]), float(p[1])
+    try:
+        x, y = float(p[0]), float(p[1])
+    except (TypeError, ValueError, IndexError) as e:
+        raise InputError(f"overlay: a position must be (x, y) in site metres, not {p!r}") from e
     return (x, y) if math.isfinite(x) and math.isfinite(y) else None
 
 
@@ -168,7 +171,7 @@ class Overlay:
             dropped = 0
             for p in old.keys() | new.keys():
                 a, b = old.get(p), new.get(p)
-                if a is not None and b is not None and a.signature() == b.signature() \
+                if a is not None and b is not None and a.signature == b.signature \
                         and a.bounds == b.bounds:
                     continue
                 if a is not None and b is not None and a.pyramid_dir is not None \
@@ -180,7 +183,7 @@ class Overlay:
             return dropped
 
     def signature(self, b: Bounds) -> tuple[Any, ...]:
-        return tuple(m.signature() for m in self.index.query(b))
+        return tuple(m.signature for m in self.index.query(b))
 
     def plan(self, z: int, x: int, y: int, *, stats: PlanStats | None = None
              ) -> tuple[list[PlanEntry], bool]:

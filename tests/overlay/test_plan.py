@@ -1,0 +1,132 @@
+"""Overlay plans (rovermap.overlay.plan) on real pyramids and a real project."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from rovermap.errors import InputError
+from rovermap.models import Traverse
+from rovermap.overlay import (
+    MaskStore,
+    MosaicIndex,
+    PlacedMosaic,
+    PlanStats,
+    overlay_plan,
+    plan_tile,
+)
+from rovermap.overlay.index import MapGrid
+from rovermap.project import Project
+
+from .conftest import TS
+
+Make = Callable[..., tuple[Path, dict[str, Any]]]
+BOUNDS = (0.0, 0.0, float(TS), float(TS))      # one map tile = the mosaics' single tile
+
+
+def _full() -> np.ndarray:
+    return np.ones((TS, TS), bool)
+
+
+def _left() -> np.ndarray:
+    m = np.zeros((TS, TS), bool)
+    m[:, : TS // 2] = True
+    return m
+
+
+def _plan(ms: list[PlacedMosaic], **kw: Any) -> list[tuple[int, int, int, int]]:
+    return plan_tile(MosaicIndex(ms), MaskStore(), BOUNDS, 1.0, tile_size=TS, **kw)
+
+
+def test_fully_hidden_tile_skipped(one_tile_mosaic: Make) -> None:
+    da, ia = one_tile_mosaic("a", _left())
+    db, ib = one_tile_mosaic("b", _full())
+    ms = [PlacedMosaic(1, "a", ia, 0, (0.0, 0.0), da), PlacedMosaic(2, "b", ib, 1, (0.0, 0.0), db)]
+    st = PlanStats()
+    assert _plan(ms, stats=st) == [(2, 0, 0, 0)]
+    assert st.candidates == 2 and st.done_early
+    assert _plan(ms, cull=False) == [(1, 0, 0, 0), (2, 0, 0, 0)]
+
+
+def test_reordering_changes_the_plan(one_tile_mosaic: Make) -> None:
+    da, ia = one_tile_mosaic("a", _left())
+    db, ib = one_tile_mosaic("b", _full())
+    # b at the bottom now: a (on top) covers the left half, b adds the right half
+    ms = [PlacedMosaic(1, "a", ia, 1, (0.0, 0.0), da), PlacedMosaic(2, "b", ib, 0, (0.0, 0.0), db)]
+    assert _plan(ms) == [(2, 0, 0, 0), (1, 0, 0, 0)]
+
+
+def test_offset_mosaic_adding_area_is_drawn(one_tile_mosaic: Make) -> None:
+    da, ia = one_tile_mosaic("a", _full())
+    ms = [PlacedMosaic(1, "a", ia, 0, (TS / 2, 0.0), da),     # under, shifted half a tile east
+          PlacedMosaic(2, "a2", ia, 1, (0.0, 0.0), da)]
+    assert _plan(ms) == [(2, 0, 0, 0)]                       # east half beyond the map tile
+    ms[0] = PlacedMosaic(1, "a", ia, 0, (-TS / 2, 0.0), da)
+    ms[1] = PlacedMosaic(2, "a2", ia, 1, (TS / 2, 0.0), da)
+    assert _plan(ms) == [(1, 0, 0, 0), (2, 0, 0, 0)]         # each brings one half
+
+
+def _project(tmp_path: Path, make: Make) -> tuple[Project, dict[int, tuple[float, float]]]:
+    proj = Project(tmp_path / "data")
+    masks = {0: _left(), 1: _full(), 2: _full()}
+    pos = {0: (0.0, 0.0), 1: (0.0, 0.0), 2: (40.0, 0.0)}
+    proj.set_traverse(Traverse.from_xy([pos[i] for i in range(3)]))
+    for p, m in masks.items():
+        _, info = make(f"mosaic-{p}", m)
+        proj.add_mosaic(p, f"mosaic-{p}", "", info)
+    # the fixture wrote under tmp_path/tiles: serve those pyramids from the project's folder
+    for p in masks:
+        (proj.tiles_dir / f"mosaic-{p}").symlink_to(tmp_path / "tiles" / f"mosaic-{p}")
+    return proj, pos
+
+
+GRID = MapGrid(origin=(0.0, float(TS)), res0=1.0, tile_size=TS)
+
+
+def test_overlay_plan_cache_reorder_and_drag(tmp_path: Path, one_tile_mosaic: Make) -> None:
+    proj, pos = _project(tmp_path, one_tile_mosaic)
+    d = overlay_plan(proj, 0, 0, 0, pos, grid=GRID)
+    assert [(t["point"], t["z"], t["x"], t["y"]) for t in d["tiles"]] == [(1, 0, 0, 0)]
+    assert d["tiles"][0]["url"] == "/tiles/mosaic-1/0/0/0.png" and not d["cached"]
+    # the client can fetch every planned tile
+    assert all((proj.tiles_dir / t["url"].removeprefix("/tiles/")).exists() for t in d["tiles"])
+    assert overlay_plan(proj, 0, 0, 0, pos, grid=GRID)["cached"]
+    far = overlay_plan(proj, 0, 2, 0, pos, grid=GRID)           # mosaic 2, 32 m east
+    assert [t["point"] for t in far["tiles"]] == [2]
+
+    proj.set_mosaic_order(0, "front")                           # the half mosaic on top
+    d = overlay_plan(proj, 0, 0, 0, pos, grid=GRID)
+    assert [t["point"] for t in d["tiles"]] == [1, 0] and not d["cached"]
+    assert overlay_plan(proj, 0, 2, 0, pos, grid=GRID)["cached"]  # not affected
+
+    pos2 = {**pos, 0: (0.0, 100.0)}                             # drag mosaic 0 far north
+    d = overlay_plan(proj, 0, 0, 0, pos2, grid=GRID)
+    assert [t["point"] for t in d["tiles"]] == [1] and not d["cached"]
+    assert overlay_plan(proj, 0, 2, 0, pos2, grid=GRID)["cached"]
+
+
+def test_overlay_plan_positions_as_array_and_default(tmp_path: Path, one_tile_mosaic: Make
+                                                     ) -> None:
+    proj, pos = _project(tmp_path, one_tile_mosaic)
+    a = overlay_plan(proj, 0, 0, 0, np.array([pos[i] for i in range(3)]), grid=GRID)
+    b = overlay_plan(proj, 0, 0, 0, None, grid=GRID)             # the reported traverse
+    assert a["tiles"] == b["tiles"] and b["cached"]
+
+
+def test_mosaic_without_pyramid_is_skipped(tmp_path: Path, one_tile_mosaic: Make) -> None:
+    da, ia = one_tile_mosaic("a", _left())
+    store = MaskStore()
+    ms = [PlacedMosaic(1, "a", ia, 0, (0.0, 0.0), da),
+          PlacedMosaic(2, "b", ia, 1, (0.0, 0.0), tmp_path / "not-built-yet")]
+    assert plan_tile(MosaicIndex(ms), store, BOUNDS, 1.0, tile_size=TS) == [(1, 0, 0, 0)]
+    assert store.missing == {tmp_path / "not-built-yet"}
+
+
+def test_bad_position_is_an_input_error(tmp_path: Path, one_tile_mosaic: Make) -> None:
+    proj, _ = _project(tmp_path, one_tile_mosaic)
+    with pytest.raises(InputError, match="position"):
+        overlay_plan(proj, 0, 0, 0, {0: "here"}, grid=GRID)
