@@ -192,10 +192,14 @@ def generate(root: Path, n: int, res: float, fmt: str, holes: str, seed: int, wo
 # -- the client model --------------------------------------------------------------------------
 @dataclass
 class Client:
-    """A browser session: fetches each tile once (keeps the decoded image), draws map tiles."""
+    """A browser session: fetches each tile once (keeps the decoded image) and composites a
+    map tile again only when its plan changed."""
 
     tiles_dir: Path
     cache: dict[tuple[int, int, int, int], np.ndarray] = field(default_factory=dict)
+    rendered: dict[tuple[Any, ...], np.ndarray] = field(default_factory=dict)
+    """Composited map tiles by (z, x, y, plan, positions), as a map client keeps its tile
+    canvases."""
     fetched: int = 0
     bytes: int = 0
     drawn: int = 0
@@ -243,7 +247,7 @@ def render(proj: Project, view: View, positions: dict[int, tuple[float, float]],
     ov = overlay_service(proj, **settings)
     grid = ov.grid
     res = ViewResult()
-    img = np.zeros((view.n * TILE, view.n * TILE, 4), np.float32)
+    img = np.zeros((view.n * TILE, view.n * TILE, 4), np.uint8)
     f0 = client.fetched
     for j in range(view.n):
         for i in range(view.n):
@@ -258,23 +262,31 @@ def render(proj: Project, view: View, positions: dict[int, tuple[float, float]],
                 plan = plan_tile(ov.index, ov.masks, grid.tile_bounds(view.z, x, y),
                                  grid.resolution(view.z), cull=False)
             t1 = time.perf_counter()
-            tiles = []
-            for key in plan:
-                m = ov.index.by_point[key[0]]
-                tiles.append((m, key, client.tile(m.layer_id, dict(m.info), key)))
-            t2 = time.perf_counter()
-            b = grid.tile_bounds(view.z, x, y)
             sub = img[j * TILE:(j + 1) * TILE, i * TILE:(i + 1) * TILE]
-            for m, key, t in tiles:
-                composite(sub, t, placement_for(m.tile_bounds(*key[1:]), b,
-                                                grid.resolution(view.z)))
+            # the picture depends on the plan and on where its mosaics are now
+            rkey = (view.z, x, y, tuple((k, ov.index.by_point[k[0]].position) for k in plan))
+            done = client.rendered.get(rkey)
+            if done is not None:          # same plan as last time: the same picture
+                t2 = time.perf_counter()
+                sub[...] = done
+            else:
+                tiles = []
+                for key in plan:
+                    m = ov.index.by_point[key[0]]
+                    tiles.append((m, key, client.tile(m.layer_id, dict(m.info), key)))
+                t2 = time.perf_counter()
+                b = grid.tile_bounds(view.z, x, y)
+                for m, key, t in tiles:
+                    composite(sub, t, placement_for(m.tile_bounds(*key[1:]), b,
+                                                    grid.resolution(view.z)))
+                client.rendered[rkey] = sub.copy()
             t3 = time.perf_counter()
             res.plan_s += t1 - t0
             res.read_s += t2 - t1
             res.comp_s += t3 - t2
             res.drawn += len(plan)
     res.fetched = client.fetched - f0
-    res.image = np.round(img * 255).astype(np.uint8)
+    res.image = img
     return res
 
 
@@ -466,10 +478,37 @@ def main(argv: list[str] | None = None) -> int:
     print(f"                over {len(tiles)} map tiles: {st.candidates} candidates, "
           f"{st.fed} compared, {st.drawn} drawn")
     if first and again:
-        fv = statistics.median(r[True].total_s for r in first)
-        av = statistics.median(r[True].total_s for r in again)
-        print(f"view, culled    first visit median {fv * 1e3:.0f} ms, revisit (plans and "
-              f"tiles cached) median {av * 1e3:.0f} ms: {fv / av:.1f}x")
+        by_key: dict[str, ViewResult] = {}
+        pairs = []
+        for name, r, rv in results:
+            base_name = name.replace(" (revisit)", "")
+            if not rv:
+                by_key.setdefault(base_name, r[True])
+            elif base_name in by_key:
+                pairs.append((base_name, by_key[base_name], r[True]))
+        for name, f1, f2 in pairs:
+            print(f"view, culled    {name}: first visit {f1.total_s * 1e3:.0f} ms (plan "
+                  f"{f1.plan_s * 1e3:.0f}), revisit {f2.total_s * 1e3:.0f} ms (plan "
+                  f"{f2.plan_s * 1e3:.1f}, {f2.cached_tiles}/16 plans cached): "
+                  f"{f1.total_s / f2.total_s:.1f}x")
+
+    # A cached view against an uncached one, same view rendered back to back (best of 3):
+    # uncached = empty plan cache and a new browser session; cached = both kept.
+    for kind, v in seq[:3]:
+        if kind != "view":
+            continue
+        cold, warm = [], []
+        for _ in range(3):
+            ov.cache.clear()
+            cl = Client(proj.tiles_dir)                 # a new session: nothing fetched yet
+            cold.append(render(proj, v, positions, cl, True, settings))
+            warm.append(render(proj, v, positions, cl, True, settings))
+        c1 = min(cold, key=lambda r: r.total_s)
+        w1 = min(warm, key=lambda r: r.total_s)
+        print(f"cached view     {v.name}: uncached {c1.total_s * 1e3:.0f} ms (plan "
+              f"{c1.plan_s * 1e3:.0f}, read {c1.read_s * 1e3:.0f}, comp {c1.comp_s * 1e3:.0f}), "
+              f"cached {w1.total_s * 1e3:.0f} ms (plan {w1.plan_s * 1e3:.1f}, comp "
+              f"{w1.comp_s * 1e3:.0f}): {c1.total_s / w1.total_s:.1f}x  (target >= 10x)")
 
     # Where to run it: the browser would need every touched mosaic's masks; the server sends
     # a plan of a few hundred bytes per map tile.
@@ -511,16 +550,26 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{len(placed):>8} {'z' + str(z):>5} {counts[0]:>6} {counts[1]:>6} "
                   f"{counts[2]:>6} {counts[0] / counts[2]:>5.1f}x {counts[0] / counts[1]:>5.1f}x")
 
-    # Index: STRtree vs brute force (the paper used a quadtree).
-    boxes = [ov.grid.tile_bounds(*t) for t in tiles]
-    for name, fn in (("STRtree", ov.index.query), ("brute numpy", ov.index.query_brute)):
-        t0 = time.perf_counter()
-        for _ in range(20):
-            for b in boxes:
-                fn(b)
-        dt = (time.perf_counter() - t0) / (20 * len(boxes))
-        print(f"index query     {name:<12} {dt * 1e6:7.1f} us per map tile "
-              f"({len(ov.index)} mosaics)")
+    # Index: STRtree vs brute force (the paper used a quadtree), dense and spread out.
+    for n, side in ((len(ov.index), None), (20_000, 5000.0)):
+        if side is None:
+            idx, boxes = ov.index, [ov.grid.tile_bounds(*t) for t in tiles]
+        else:
+            rng = np.random.default_rng(0)
+            m0 = ov.index.mosaics[0]
+            idx = MosaicIndex([PlacedMosaic(i, m0.layer_id, m0.info, i,
+                                            tuple(rng.uniform(0, side, 2))) for i in range(n)])
+            tx, ty = ov.grid.tile_at(13, side / 2, side / 2)
+            boxes = [ov.grid.tile_bounds(13, tx + i, ty + j) for i in range(4) for j in range(4)]
+        for name, fn in (("STRtree", idx.query_tree), ("numpy boxes", idx.query_brute)):
+            t0 = time.perf_counter()
+            for _ in range(20):
+                for b in boxes:
+                    fn(b)
+            dt = (time.perf_counter() - t0) / (20 * len(boxes))
+            where = "dense area" if side is None else f"{side / 1000:g} x {side / 1000:g} km"
+            print(f"index query     {name:<12} {dt * 1e6:7.1f} us per map tile ({n} mosaics, "
+                  f"{where}; the index uses numpy below {MosaicIndex.TREE_FROM})")
     return 0
 
 

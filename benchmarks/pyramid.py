@@ -80,20 +80,23 @@ def generate(path: Path, width: int, height: int) -> None:
             ds.transform = north_up(8_142_406.0, -276_455.0, 0.25)
 
 
-def run(cmd: list[str], label: str) -> tuple[float, int, str]:
-    """Run ``cmd`` under ``/usr/bin/time``; return (wall s, peak RSS bytes, its stdout).
+def run(cmd: list[str], label: str) -> tuple[float, float, int, str]:
+    """Run ``cmd`` under ``/usr/bin/time``; return (wall s, CPU s, peak RSS bytes, stdout).
 
     (``ru_maxrss`` of a child forked straight from this Python process would include this
     process's own RSS at fork time, so the small ``time`` binary forks the child instead.)
     """
     t0 = time.perf_counter()
-    p = subprocess.run(["/usr/bin/time", "-f", "MAXRSS_KB=%M", *cmd], capture_output=True,
+    p = subprocess.run(["/usr/bin/time", "-f", "MAXRSS_KB=%M CPU=%U+%S", *cmd],
+                       capture_output=True,
                        text=True, check=False)
     dt = time.perf_counter() - t0
     if p.returncode != 0:
         raise SystemExit(f"{label} failed ({p.returncode}): {p.stderr[-2000:]}")
-    kb = [ln for ln in p.stderr.splitlines() if ln.startswith("MAXRSS_KB=")][-1]
-    return dt, int(kb.split("=")[1]) * 1024, p.stdout
+    line = [ln for ln in p.stderr.splitlines() if ln.startswith("MAXRSS_KB=")][-1]
+    kb, cpu = line.split()
+    user, sys_ = cpu.split("=")[1].split("+")
+    return dt, float(user) + float(sys_), int(kb.split("=")[1]) * 1024, p.stdout
 
 
 def tree_stats(root: Path) -> tuple[int, int]:
@@ -136,7 +139,7 @@ def main() -> None:
     ap.add_argument("--megapixels", type=float, default=1000.0,
                     help="size of the generated image (default 1000 = 1 gigapixel)")
     ap.add_argument("--no-webp", action="store_true", help="skip the WebP runs")
-    ap.add_argument("--repeat", type=int, default=3,
+    ap.add_argument("--repeat", type=int, default=2,
                     help="JPEG runs of each builder (alternating order; best is kept)")
     ap.add_argument("--no-pyvips", action="store_true",
                     help="skip the plain pyvips dzsave baseline (libvips 8.18 of pyvips-binary)")
@@ -156,7 +159,8 @@ def main() -> None:
     print(f"reference CLI: {vips_version} (Debian libvips-tools); "
           f"pyvips {pyvips.__version__} with libvips "
           f"{pyvips.version(0)}.{pyvips.version(1)}.{pyvips.version(2)} (pyvips-binary)")
-    print(f"cpus: {os.cpu_count()}")
+    print(f"cpus: {os.cpu_count()}, load average {os.getloadavg()[0]:.1f} (other work on the "
+          "machine skews wall times; CPU seconds are reported too)")
     work = Path(tempfile.mkdtemp(prefix="rovermap-bench-", dir=args.tmp))
     try:
         src = work / "texture.tif"
@@ -166,7 +170,7 @@ def main() -> None:
               f"{time.perf_counter() - t0:.1f} s (not timed)")
         from rovermap.pyramid import WEBP_EFFORT
 
-        results: dict[str, tuple[float, int, int, int]] = {}
+        results: dict[str, tuple[float, float, int, int, int]] = {}
         formats = [("jpeg", "jpg", 85, args.repeat)]
         if not args.no_webp:
             formats.append(("webp", "webp", 80, 1))
@@ -188,33 +192,37 @@ def main() -> None:
                     order = order[:2]
                 k = i % len(order)
                 for label, cmd, out in order[k:] + order[:k]:
-                    dt, rss, msg = run(cmd, label)
+                    dt, cpu, rss, msg = run(cmd, label)
                     n, size = tree_stats(out)
                     shutil.rmtree(out)
                     key = f"{label} {fmt}"
-                    print(f"  run {i + 1}: {key:<18} {dt:7.2f} s  {rss / 2**20:5.0f} MiB"
+                    print(f"  run {i + 1}: {key:<18} {dt:7.2f} s  cpu {cpu:7.2f} s  "
+                          f"{rss / 2**20:5.0f} MiB"
                           + (f"  ({msg.strip()})" if msg.strip() else ""), flush=True)
                     best = results.get(key)
-                    if best is None or dt < best[0]:
-                        results[key] = (dt, max(rss, best[1] if best else 0), n, size)
-                    else:
-                        results[key] = (best[0], max(rss, best[1]), best[2], best[3])
+                    if best is None:
+                        results[key] = (dt, cpu, rss, n, size)
+                    else:  # best wall and best CPU time, highest peak memory
+                        results[key] = (min(dt, best[0]), min(cpu, best[1]),
+                                        max(rss, best[2]), n, size)
         print()
-        print(f"best of {args.repeat} (JPEG), 1 (WebP effort {WEBP_EFFORT}); peak = max over runs")
-        print(f"{'build':<22}{'wall s':>9}{'Mpx/s':>9}{'peak MiB':>10}{'tiles':>8}"
-              f"{'MiB out':>9}{'7.89 Gpx (min)':>16}")
-        for k, (dt, rss, n, size) in results.items():
-            print(f"{k:<22}{dt:>9.2f}{npix / 1e6 / dt:>9.1f}{rss / 2**20:>10.0f}{n:>8}"
-                  f"{size / 2**20:>9.0f}{dt * PAPER_PIXELS / npix / 60:>16.1f}")
+        print(f"best of {args.repeat} (JPEG), 1 (WebP effort {WEBP_EFFORT}); peak = max over runs;"
+              f" load average now {os.getloadavg()[0]:.1f} on {os.cpu_count()} cpus")
+        print(f"{'build':<22}{'wall s':>9}{'Mpx/s':>9}{'cpu s':>9}{'peak MiB':>10}"
+              f"{'tiles':>8}{'MiB out':>9}{'7.89 Gpx (min)':>16}")
+        for k, (dt, cpu, rss, n, size) in results.items():
+            print(f"{k:<22}{dt:>9.2f}{npix / 1e6 / dt:>9.1f}{cpu:>9.1f}{rss / 2**20:>10.0f}"
+                  f"{n:>8}{size / 2**20:>9.0f}{dt * PAPER_PIXELS / npix / 60:>16.1f}")
         print()
         for fmt, *_ in formats:
-            r = results[f"rovermap {fmt}"][0] / results[f"vips dzsave {fmt}"][0]
-            print(f"ratio rovermap / vips dzsave ({fmt}): {r:.3f} (target <= 1.25 for jpeg)")
+            rm, vp = results[f"rovermap {fmt}"], results[f"vips dzsave {fmt}"]
+            print(f"ratio rovermap / vips dzsave ({fmt}): wall {rm[0] / vp[0]:.3f}, "
+                  f"cpu {rm[1] / vp[1]:.3f} (target <= 1.25 for jpeg)")
             if f"pyvips dzsave {fmt}" in results:
-                r2 = results[f"rovermap {fmt}"][0] / results[f"pyvips dzsave {fmt}"][0]
-                print(f"ratio rovermap / plain pyvips dzsave ({fmt}): {r2:.3f} "
-                      "(rovermap's own overhead: imports, renaming, pyramid.json)")
-        peak = max(v[1] for k, v in results.items() if k.startswith("rovermap"))
+                pv = results[f"pyvips dzsave {fmt}"]
+                print(f"ratio rovermap / plain pyvips dzsave ({fmt}): wall {rm[0] / pv[0]:.3f}, "
+                      f"cpu {rm[1] / pv[1]:.3f} (rovermap's own overhead)")
+        peak = max(v[2] for k, v in results.items() if k.startswith("rovermap"))
         print(f"rovermap peak memory: {peak / 2**20:.0f} MiB (target < 1024 MiB)")
     finally:
         shutil.rmtree(work, ignore_errors=True)

@@ -6,6 +6,7 @@ conflicts and export."""
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -180,7 +181,9 @@ def test_typed_position_entry(map_page, api):
     # lon/lat entry: the same place typed as lon/lat lands within a centimetre
     target = [pos[0] - 2.0, pos[1] + 3.0]
     lon, lat = mp.js("rm.siteToLonLat(arg[0], arg[1])", target)
-    mp.page.wait_for_selector(f"#details[data-idx='{idx}'] .d-lon")
+    mp.page.wait_for_function(
+        "(x) => document.querySelector('#details .d-corrected').textContent.includes(x)",
+        arg=f"x {got[0]:.2f} m")
     d.locator(".d-lon").fill(f"{lon:.9f}")
     d.locator(".d-lat").fill(f"{lat:.9f}")
     d.locator(".d-move-lonlat").click()
@@ -240,7 +243,7 @@ def test_export_download(map_page):
         mp.page.click("#export")
     d = dl.value
     assert d.suggested_filename.endswith(".geojson")
-    body = open(d.path(), encoding="utf-8").read()
+    body = Path(d.path()).read_text(encoding="utf-8")
     assert '"LineString"' in body or '"Point"' in body
 
 
@@ -261,3 +264,16 @@ def test_loading_indicator_shows_progress(context, server):
     page.close()
     assert any("Loading tiles" in s for s in seen), seen
     assert any("/" in s for s in seen), "no progress count"
+
+
+def test_readme_screenshot(map_page, api):
+    """docs/screenshot.png: the whole site, the traverse, a selected location and its details."""
+    mp = map_page
+    t = _trav(api)
+    idx = _diamonds(t)[len(_diamonds(t)) // 2]
+    _select(mp, idx, percent=100)
+    mp.js("(rm.view.fit(rm.extent), true)")
+    mp.settle(300)
+    path = mp.shot("readme")
+    (Path(__file__).resolve().parents[2] / "docs" / "screenshot.png").write_bytes(
+        path.read_bytes())

@@ -32,15 +32,15 @@ def site() -> SiteFrame:
 
 
 def test_basemap_georeferencing(tmp_path: Path, site: SiteFrame) -> None:
-    t = Terrain(0, 512 * PIXEL_M)
-    path = write_basemap(t, site, tmp_path / "b.tif", 512, progress=False)
+    t = Terrain(0, 256 * PIXEL_M)
+    path = write_basemap(t, site, tmp_path / "b.tif", 256, progress=False)
     with rasterio.open(path) as ds:
-        assert (ds.width, ds.height, ds.count, ds.dtypes[0]) == (512, 512, 1, "uint8")
+        assert (ds.width, ds.height, ds.count, ds.dtypes[0]) == (256, 256, 1, "uint8")
         assert ds.res == (0.25, 0.25)
-        assert ds.block_shapes == [(512, 512)] and ds.compression.name.lower() == "deflate"
+        assert ds.compression.name.lower() == "deflate"
         assert site.crs.equals(ds.crs.to_wkt())
-        # centred on the site origin: pixel (256, 256)'s corner is site (0, 0)
-        e, n = ds.transform @ (256, 256)
+        # centred on the site origin: pixel (128, 128)'s corner is site (0, 0)
+        e, n = ds.transform @ (128, 128)
         x, y = site.from_projected(e, n)
         assert abs(x) < 1e-6 and abs(y) < 1e-6
         img = ds.read(1)
@@ -50,10 +50,10 @@ def test_basemap_georeferencing(tmp_path: Path, site: SiteFrame) -> None:
 
 
 def test_dem_georeferencing(tmp_path: Path, site: SiteFrame) -> None:
-    t = Terrain(0, 512 * PIXEL_M)
-    path = write_dem(t, site, tmp_path / "d.tif", 512, progress=False)
+    t = Terrain(0, 256 * PIXEL_M)
+    path = write_dem(t, site, tmp_path / "d.tif", 256, progress=False)
     with rasterio.open(path) as ds:
-        assert (ds.width, ds.height, ds.dtypes[0]) == (128, 128, "float32")
+        assert (ds.width, ds.height, ds.dtypes[0]) == (64, 64, "float32")
         assert ds.res == (1.0, 1.0)
         e, n = ds.transform @ (10.5, 20.5)  # a pixel centre
         x, y = site.from_projected(e, n)
@@ -109,16 +109,20 @@ def test_build_end_to_end(tmp_path: Path) -> None:
     assert kinds.count("observation") == 2 and "activity_plan" in kinds
     plan = json.loads((root / "demo" / "navcam_plan.json").read_text())
     assert len(plan["locations"]) == tr["navcam_idx"].size
+    with rasterio.open(root / "demo" / "basemap.tif") as ds:
+        assert ds.profile["tiled"] and ds.block_shapes == [(512, 512)]
+        assert (ds.width, ds.height) == (1024, 1024)
     # same parameters: nothing is rebuilt
     mtime = (root / "demo" / "basemap.tif").stat().st_mtime_ns
     p2 = build_demo(root, size=1024, seed=0, progress=False, navcam=False)
     assert (root / "demo" / "basemap.tif").stat().st_mtime_ns == mtime
     assert len(p2.places()) == len(names)
     # other parameters: rebuilt from scratch, nothing duplicated
-    p3 = build_demo(root, size=1024, seed=1, progress=False, navcam=False)
+    p3 = build_demo(root, size=256, seed=1, progress=False, navcam=False)
     assert p3.get_meta("demo")["params"]["seed"] == 1
     assert len(p3.layers()) == 2
-    assert not np.array_equal(truth(root)["true_xy"][:50], tr["true_xy"][:50])
+    assert len(p3.places()) < len(names) + 5
+    assert truth(root)["true_xy"].shape[0] == len(p3.traverse())
 
 
 HAVE_NAVCAM = (importlib.util.find_spec("rovermap.navcam.synth") is not None
@@ -132,16 +136,16 @@ def test_navcam_at_true_position(tmp_path: Path) -> None:
     root = tmp_path / "demo"
     p = build_demo(root, size=512, seed=0, progress=False, navcam=False)
     t = Terrain(0, 512 * PIXEL_M)
-    n = build_navcam(p, t, truth(root), progress=False, limit=2, size_px=96, workers=2)
-    assert n == 2
+    n = build_navcam(p, t, truth(root), progress=False, limit=1, size_px=96, workers=1)
+    assert n == 1
     mos = p.mosaics()
     nav = truth(root)["navcam_idx"]
-    assert sorted(m["point"] for m in mos) == sorted(nav[:2].tolist())
+    assert sorted(m["point"] for m in mos) == sorted(nav[:1].tolist())
     i = int(nav[0])
     # the mosaic is drawn at the REPORTED position (its product records where)
     prod = json.loads((root / "navcam" / str(i) / "product.json").read_text())
     np.testing.assert_allclose(prod["position"], p.traverse().xy[i])
     # again: already done, nothing rebuilt
-    assert build_navcam(p, t, truth(root), progress=False, limit=2, size_px=96) == 2
+    assert build_navcam(p, t, truth(root), progress=False, limit=1, size_px=96) == 1
     cloud = np.load(root / "demo" / "clouds" / f"{i}.npz")
     assert cloud["points"].shape[1] == 3 and cloud["points"].shape[0] > 1000

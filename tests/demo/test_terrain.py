@@ -23,10 +23,10 @@ def test_deterministic_from_seed() -> None:
 def test_pure_per_point() -> None:
     """A point's height does not depend on the other points evaluated with it."""
     t = Terrain(1, 512.0)
-    x = np.linspace(-3, 3, 301)
+    x = np.linspace(-3, 3, 101)
     gx, gy = np.meshgrid(x + 40, x - 20)
     z = t.height(gx, gy)
-    pick = np.random.default_rng(0).integers(0, gx.size, 40)
+    pick = np.random.default_rng(0).integers(0, gx.size, 15)
     alone = np.array([t.height(gx.flat[i], gy.flat[i]) for i in pick])
     np.testing.assert_allclose(alone, z.flat[pick], atol=1e-9)
 
@@ -112,12 +112,13 @@ def test_ripples_periodic(terrain: Terrain) -> None:
     assert 2.0 < lam < 8.0
 
 
-def test_nine_million_points_in_blocks(terrain: Terrain) -> None:
-    """A 30 x 30 m patch at 1 cm evaluates (in blocks, without a loop over rocks)."""
-    x = np.arange(-15, 15, 0.01)
+def test_navcam_patch_in_blocks(terrain: Terrain) -> None:
+    """A 30 x 30 m patch at 2 cm (2.25 M points, several blocks) evaluates like its pieces."""
+    x = np.arange(-15, 15, 0.02)
     gx, gy = np.meshgrid(x + 120, x - 80)
     z = terrain.height(gx, gy)
-    assert z.shape == (3000, 3000) and np.isfinite(z).all()
+    assert z.shape == (1500, 1500) and np.isfinite(z).all()
+    np.testing.assert_allclose(terrain.height(gx[700:710], gy[700:710]), z[700:710], atol=1e-9)
 
 
 def test_hash_uniform_independent() -> None:

@@ -112,7 +112,7 @@ def test_sure_mask_accumulates_only_certain_coverage() -> None:
 
 
 def test_composite_is_over() -> None:
-    v = np.zeros((4, 4, 4), np.float32)
+    v = np.zeros((4, 4, 4), np.uint8)
     a = np.zeros((4, 4, 4), np.uint8)
     a[..., 0] = 255
     a[..., 3] = 255
@@ -120,6 +120,7 @@ def test_composite_is_over() -> None:
     b[0, 0] = (0, 255, 0, 128)
     composite(v, a, Placement(0.0, 0.0, 4.0))
     composite(v, b, Placement(0.0, 0.0, 4.0))
-    assert v[0, 0, 3] == pytest.approx(1.0)
-    assert v[0, 0, 1] == pytest.approx(128 / 255, abs=1e-3)
-    assert v[3, 3].tolist() == [1.0, 0.0, 0.0, 1.0]
+    assert v[0, 0].tolist() == [127, 128, 0, 255]
+    assert v[3, 3].tolist() == [255, 0, 0, 255]
+    composite(v, np.zeros((2, 2, 3), np.uint8), Placement(2.0, 2.0, 2.0))   # opaque RGB
+    assert v[2, 2].tolist() == [0, 0, 0, 255] and v[1, 1].tolist() == [127, 128, 0, 255]

@@ -56,8 +56,9 @@ def test_strtree_equals_brute_force_and_is_in_draw_order() -> None:
     for _ in range(100):
         x0, y0 = rng.uniform(-20, 200, 2)
         b = (x0, y0, x0 + rng.uniform(1, 50), y0 + rng.uniform(1, 50))
-        got = idx.query(b)
+        got = idx.query_tree(b)
         assert [m.point for m in got] == [m.point for m in idx.query_brute(b)]
+        assert [m.point for m in got] == [m.point for m in idx.query(b)]
         orders = [(m.draw_order, m.point) for m in got]
         assert orders == sorted(orders)
 

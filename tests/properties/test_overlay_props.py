@@ -55,7 +55,7 @@ layouts = st.lists(st.tuples(tile_masks(), placements), min_size=1, max_size=7)
 
 
 def _render(layout: list[tuple[np.ndarray, Placement]], keep: list[bool]) -> np.ndarray:
-    view = np.zeros((MAP, MAP, 4), np.float32)
+    view = np.zeros((MAP, MAP, 4), np.uint8)
     for i, (m, pl) in enumerate(layout):         # back to front
         if keep[i]:
             rgba = np.zeros((N, N, 4), np.uint8)

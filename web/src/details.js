@@ -49,6 +49,22 @@ export class DetailsPanel {
     this.loc = null;
     /** @type {boolean} "Show only this mosaic" state, kept across reloads. */
     this.only = false;
+    /** @type {any} A refresh that waits until the user stops typing in the panel. */
+    this.pending_ = null;
+    element.addEventListener('focusout', (e) => {
+      const to = /** @type {FocusEvent} */ (e).relatedTarget;
+      if (this.pending_ && !(to instanceof Node && element.contains(to))) {
+        const loc = this.pending_;
+        this.pending_ = null;
+        this.show(loc);
+      }
+    });
+  }
+
+  /** True while the user types in one of the panel's fields. */
+  get typing() {
+    const a = document.activeElement;
+    return !!a && a.tagName === 'INPUT' && this.element.contains(a);
   }
 
   /**
@@ -56,6 +72,11 @@ export class DetailsPanel {
    * @param {any} loc  `GET /api/locations/{idx}`.
    */
   show(loc) {
+    if (this.loc && this.loc.idx === loc.idx && this.typing) {
+      this.pending_ = loc; // do not clobber what is being typed
+      return;
+    }
+    this.pending_ = null;
     if (!this.loc || this.loc.idx !== loc.idx) {
       this.only = false;
     }
@@ -148,6 +169,7 @@ export class DetailsPanel {
 
   hide() {
     this.loc = null;
+    this.pending_ = null;
     this.only = false;
     this.element.hidden = true;
     this.element.replaceChildren();

@@ -65,7 +65,8 @@ export function nudgeOffset(e) {
  * Collects arrow-key nudges of one location and sends one correction after
  * {@link NUDGE_DEBOUNCE_MS} of quiet.
  *
- * Positions are rounded to 0.1 mm so that 1 cm steps do not accumulate float noise.
+ * The summed offset is rounded to 0.1 mm so that 1 cm steps do not accumulate float noise;
+ * the position is the burst's start plus that offset.
  */
 export class NudgeBuffer {
   /**
@@ -84,6 +85,8 @@ export class NudgeBuffer {
     this.start = null;
     /** @type {[number, number] | null} Position after the nudges so far. */
     this.current = null;
+    /** @type {[number, number]} Sum of the nudges so far, rounded to 0.1 mm. */
+    this.offset = [0, 0];
     /** @type {any} */
     this.timer_ = null;
   }
@@ -103,8 +106,11 @@ export class NudgeBuffer {
       this.point = point;
       this.start = [from[0], from[1]];
       this.current = [from[0], from[1]];
+      this.offset = [0, 0];
     }
-    this.current = [round4(this.current[0] + offset[0]), round4(this.current[1] + offset[1])];
+    const start = /** @type {[number, number]} */ (this.start);
+    this.offset = [round4(this.offset[0] + offset[0]), round4(this.offset[1] + offset[1])];
+    this.current = [start[0] + this.offset[0], start[1] + this.offset[1]];
     if (this.timer_ !== null) {
       this.clearTimeout_(this.timer_);
     }

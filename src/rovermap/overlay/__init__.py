@@ -13,7 +13,26 @@ Pipeline, per map tile of the overlay grid (:class:`MapGrid`):
    (:class:`OverlayCache`) with spatial invalidation.
 4. :mod:`.plan` -- :func:`plan_tile` (pure) and :func:`overlay_plan` (the server's entry).
 
-Where it runs: on the server.  See the measured reasons at the end of this docstring.
+**Where it runs: on the server**, decided by ``benchmarks/overlay.py`` (320 synthetic mosaics
+of 30 m at 4 cm in 200 x 200 m, 1024 x 1024 px views, a loaded 2-core machine):
+
+* an uncached plan costs about 10 ms per 256 px map tile (median; numpy on one core), a cached
+  one about 0.25 ms (36-53x less), and its JSON is about 1.2-1.6 KB;
+* culling in the browser would first need the masks of every mosaic in view: 3.9 MB of
+  ``masks.npz`` for the 320 mosaics, *more* than the 3-5 MB of tiles the culled client fetches
+  over the whole sequence, plus a JavaScript port of the erosion;
+* the server already holds what invalidates plans (reorders, corrections, downlinks).
+
+So the server answers ``GET /api/overlay?z=&x=&y=`` (:func:`overlay_plan`) per map tile of the
+overlay grid (:data:`DEFAULT_GRID`, returned with every plan); the browser draws exactly the
+listed mosaic tiles, bottom first, and keeps plans until the next ``version`` event.  Drawing
+each plan clipped to its map tile, or the union of the plans of the visible map tiles in draw
+order, are both within the tolerance (the union only draws more tiles, in the right order).
+
+**What culling buys** depends on how deep the mosaics overlap, and the erosion-3 culler is within
+a few per cent of the exact-visibility bound (the tiles that show at least one pixel, which any
+renderer of the same picture must fetch): about 1.8x fewer tiles fetched at 320 mosaics in
+200 x 200 m (2.5x fewer drawn; 0.01 % of pixels differ), 3.4-4.7x at 640 and 7-8.5x at 1280.
 """
 
 from __future__ import annotations

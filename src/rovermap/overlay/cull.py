@@ -168,6 +168,8 @@ class Window:
     c0: int
     rows: np.ndarray = field(repr=False)
     cols: np.ndarray = field(repr=False)
+    unit: bool = False
+    """One map pixel per tile cell: ``rows`` and ``cols`` are consecutive."""
 
     @property
     def empty(self) -> bool:
@@ -178,19 +180,13 @@ class Window:
         return (slice(self.r0, self.r0 + self.rows.size), slice(self.c0, self.c0 + self.cols.size))
 
     def sample(self, a: np.ndarray) -> np.ndarray:
-        """The cells of ``a`` (the tile's array, any resolution) under the window's pixels."""
-        if self.identity and a.shape[0] == self.rows.size:
-            return a
+        """The cells of ``a`` (the tile's array) under the window's pixels: a view when they
+        are one to one (map and tile at the same resolution), else a nearest-neighbour copy."""
+        r, c = self.rows, self.cols
+        if self.unit:
+            return a[r[0]:r[-1] + 1, c[0]:c[-1] + 1]
         # Two 1-D takes are several times faster than one 2-D fancy index.
-        return np.take(np.take(a, self.rows, axis=0), self.cols, axis=1)
-
-    @property
-    def identity(self) -> bool:
-        """True when map pixels and tile cells coincide one to one."""
-        n = self.rows.size
-        return (n == self.cols.size and n > 0 and self.rows[0] == 0 and self.cols[0] == 0
-                and self.rows[-1] == n - 1 and self.cols[-1] == n - 1
-                and bool(np.all(np.diff(self.rows) == 1)) and bool(np.all(np.diff(self.cols) == 1)))
+        return np.take(np.take(a, r, axis=0), c, axis=1)
 
 
 def window(placement: Placement, n: int, shape: tuple[int, int]) -> Window:
@@ -205,7 +201,9 @@ def window(placement: Placement, n: int, shape: tuple[int, int]) -> Window:
     """
     r0, rows = sample_indices(n, placement.row, placement.size, shape[0])
     c0, cols = sample_indices(n, placement.col, placement.size, shape[1])
-    return Window(r0, c0, rows, cols)
+    unit = (rows.size > 0 and cols.size > 0
+            and bool(np.all(np.diff(rows) == 1)) and bool(np.all(np.diff(cols) == 1)))
+    return Window(r0, c0, rows, cols, unit)
 
 
 class CoverageCuller:
@@ -266,32 +264,40 @@ class CoverageCuller:
 
 
 def composite(view: np.ndarray, tile: np.ndarray, placement: Placement) -> None:
-    """Draw an RGBA ``tile`` (uint8) over ``view`` (float32 RGBA in [0, 1], straight alpha) in
-    place, nearest-neighbour at pixel centres, with the "over" operator:
-    ``a = a_s + a_d (1 - a_s)``, ``c = (c_s a_s + c_d a_d (1 - a_s)) / a``.
+    """Draw an RGBA ``tile`` over ``view`` (both uint8, straight alpha, as a canvas holds them)
+    in place, nearest-neighbour at pixel centres, with the "over" operator:
+    ``a = a_s + a_d (1 - a_s)``, ``c = (c_s a_s + c_d a_d (1 - a_s)) / a`` (alphas in [0, 1]).
+    Tiles whose alpha is only 0 or 255 (the usual mosaic tile) are a masked copy.
 
     Examples
     --------
-    >>> v = np.zeros((2, 2, 4), np.float32)
+    >>> v = np.zeros((2, 2, 4), np.uint8)
     >>> t = np.zeros((1, 1, 4), np.uint8); t[0, 0] = (255, 0, 0, 255)
     >>> composite(v, t, Placement(1.0, 0.0, 1.0)); v[0].tolist()
-    [[0.0, 0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 1.0]]
+    [[0, 0, 0, 0], [255, 0, 0, 255]]
     """
     w = window(placement, tile.shape[0], view.shape[:2])
     if w.empty:
         return
     src = w.sample(tile)
-    if src.shape[2] == 3:
-        src = np.concatenate([src, np.full((*src.shape[:2], 1), 255, np.uint8)], axis=2)
     dst = view[w.slices]
-    a_s = src[..., 3:4].astype(np.float32) / 255.0
-    if np.all((a_s == 0) | (a_s == 1)):  # binary alpha (the usual mosaic tile): a plain copy
-        m = a_s[..., 0] == 1
-        dst[m] = src[m].astype(np.float32) / 255.0
+    if src.ndim == 2 or src.shape[2] == 3:  # opaque (JPEG, grey)
+        dst[..., :3] = src[..., None] if src.ndim == 2 else src
+        dst[..., 3] = 255
         return
-    a_d = dst[..., 3:4]
+    a8 = src[..., 3]
+    if not ((a8 - np.uint8(1)) < 254).any():      # alpha only 0 or 255: copy opaque pixels
+        if src.strides[2] == 1 and dst.strides[2] == 1:   # as one uint32 per pixel
+            s32, d32 = src.view(np.uint32)[..., 0], dst.view(np.uint32)[..., 0]
+            np.copyto(d32, s32, where=a8 == 255)
+        else:
+            np.copyto(dst, src, where=(a8 == 255)[..., None])
+        return
+    a_s = a8[..., None].astype(np.float32) / 255.0
+    a_d = dst[..., 3:4].astype(np.float32) / 255.0
     a = a_s + a_d * (1 - a_s)
-    c = src[..., :3].astype(np.float32) / 255.0 * a_s + dst[..., :3] * a_d * (1 - a_s)
+    c = src[..., :3] * a_s + dst[..., :3] * (a_d * (1 - a_s))
     with np.errstate(invalid="ignore", divide="ignore"):
-        dst[..., :3] = np.where(a > 0, c / np.where(a > 0, a, 1), 0)
-    dst[..., 3:4] = a
+        rgb = np.where(a > 0, c / np.where(a > 0, a, 1), 0)
+    dst[..., :3] = np.clip(np.round(rgb), 0, 255).astype(np.uint8)
+    dst[..., 3:4] = np.clip(np.round(a * 255), 0, 255).astype(np.uint8)

@@ -22,6 +22,7 @@ numpy box test.
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
@@ -138,7 +139,7 @@ class PlacedMosaic:
         """What a cached plan depends on for this mosaic."""
         return (self.point, self.layer_id, self.draw_order,
                 round(self.position[0], 6), round(self.position[1], 6),
-                self.info.get("version", self.info.get("source")))
+                hash(json.dumps(self.info, sort_keys=True, default=str)))
 
 
 def check_info(info: Mapping[str, Any], where: str = "pyramid.json") -> None:
@@ -251,7 +252,10 @@ class MosaicIndex:
     """A spatial index of placed mosaics' footprints (shapely ``STRtree`` of their boxes).
 
     ``query(b)`` returns the mosaics whose placed extent shares area with ``b``, in draw order
-    (bottom first, ties broken by point).
+    (bottom first, ties broken by point).  Below :attr:`TREE_FROM` mosaics it tests all boxes
+    with numpy instead (``benchmarks/overlay.py``: 320 mosaics in 200 x 200 m, ~15-25 us
+    against ~60-100 us through the tree; 20,000 over 5 x 5 km, ~25 us through the tree against
+    ~250-600 us).
 
     Examples
     --------
@@ -264,6 +268,10 @@ class MosaicIndex:
     []
     """
 
+    TREE_FROM = 2000
+    """Mosaic count from which :meth:`query` uses the STRtree (measured crossover: below it
+    one vectorised numpy box test over all mosaics is faster)."""
+
     def __init__(self, mosaics: Iterable[PlacedMosaic]) -> None:
         self.mosaics: list[PlacedMosaic] = sorted(mosaics, key=lambda m: (m.draw_order, m.point))
         self.by_point: dict[int, PlacedMosaic] = {m.point: m for m in self.mosaics}
@@ -275,18 +283,27 @@ class MosaicIndex:
         return len(self.mosaics)
 
     def query(self, b: Bounds) -> list[PlacedMosaic]:
-        hits = self._tree.query(shapely.box(*b))
+        if len(self.mosaics) < self.TREE_FROM:
+            return self.query_brute(b)
+        return self.query_tree(b)
+
+    def query_tree(self, b: Bounds) -> list[PlacedMosaic]:
+        """:meth:`query` through the STRtree."""
+        hits = np.sort(self._tree.query(shapely.box(*b)))
         if len(hits) == 0:
             return []
-        out = [self.mosaics[int(i)] for i in np.sort(hits)]
         # STRtree answers "intersects", which includes touching edges: keep shared area only.
-        return [m for m in out if intersects(m.bounds, b)]
+        x = self._boxes[hits]
+        ok = (x[:, 0] < b[2]) & (b[0] < x[:, 2]) & (x[:, 1] < b[3]) & (b[1] < x[:, 3])
+        m = self.mosaics
+        return [m[i] for i in hits[ok].tolist()]
 
     def query_brute(self, b: Bounds) -> list[PlacedMosaic]:
-        """Same answer as :meth:`query` by testing every box (the benchmark's reference)."""
+        """:meth:`query` by testing every box at once."""
         x = self._boxes
         ok = (x[:, 0] < b[2]) & (b[0] < x[:, 2]) & (x[:, 1] < b[3]) & (b[1] < x[:, 3])
-        return [self.mosaics[int(i)] for i in np.flatnonzero(ok)]
+        m = self.mosaics
+        return [m[i] for i in np.flatnonzero(ok).tolist()]
 
 
 def candidate_tiles(index: MosaicIndex, b: Bounds, map_resolution: float,

@@ -1,0 +1,165 @@
+"""Frame times while dragging a traverse location in the browser (paper III.B: "even when
+applied to data at this scale, the responsiveness of the interface did not suffer").
+
+On a ``rovermap demo --long`` site (50,000+ traverse points, no corrections: the drag re-bends
+the whole path, the worst case) headless Chromium drags the middle Navcam location around a
+circle for a few seconds while the page records ``requestAnimationFrame`` deltas.  Printed:
+mean, p95 and max frame time, frames per second, the fabric re-bend time per frame, and the
+same figures for the idle page (the reference: the browser's own frame pacing) as ratios.
+Target: at least 60 frames per second.
+
+    .venv/bin/python benchmarks/drag_fps.py [--data benchmarks/out/long] [--seconds 4]
+
+The site is built on first use (``rovermap demo --long --no-navcam --no-serve``, minutes).
+The drag is dropped and then undone, so the site is left as it was.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import math
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+CHROMIUM = "/usr/bin/chromium"
+ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
+        "--disable-component-update", "--disable-sync", "--no-first-run"]
+
+RECORDER = """() => {
+  window.__frames = [];
+  window.__rec = true;
+  const loop = (t) => { if (window.__rec) { window.__frames.push(t);
+    requestAnimationFrame(loop); } };
+  requestAnimationFrame(loop);
+  // time the fabric re-bends
+  const rb = window.rovermap.rebender;
+  window.__bend = [];
+  if (!rb.__timed) {
+    const orig = rb.moveTo.bind(rb);
+    rb.moveTo = (x, y) => { const t0 = performance.now(); orig(x, y);
+      window.__bend.push(performance.now() - t0); };
+    rb.__timed = true;
+  }
+}"""
+STOP = "() => { window.__rec = false; return [window.__frames, window.__bend]; }"
+
+
+def rovermap() -> list[str]:
+    exe = Path(sys.executable).with_name("rovermap")
+    return [str(exe)] if exe.exists() else [sys.executable, "-m", "rovermap.cli"]
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def stats(frames: list[float]) -> dict[str, float]:
+    d = sorted(b - a for a, b in itertools.pairwise(frames))
+    if not d:
+        return {"n": 0, "mean": math.nan, "p95": math.nan, "max": math.nan, "fps": math.nan}
+    mean = sum(d) / len(d)
+    return {"n": len(d), "mean": mean, "p95": d[min(len(d) - 1, int(0.95 * len(d)))],
+            "max": d[-1], "fps": 1000.0 / mean}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--data", type=Path, default=REPO / "benchmarks" / "out" / "long")
+    ap.add_argument("--seconds", type=float, default=4.0)
+    ap.add_argument("--percent", type=float, default=100.0, help="zoom during the drag")
+    a = ap.parse_args()
+    if not (a.data / "rovermap.sqlite").exists():
+        print(f"building the --long demo site in {a.data} (a few minutes) ...", flush=True)
+        subprocess.run([*rovermap(), "--data", str(a.data), "demo", "--long", "--no-navcam",
+                        "--no-serve"], check=True)
+    port = free_port()
+    base = f"http://127.0.0.1:{port}"
+    server = subprocess.Popen([*rovermap(), "--data", str(a.data), "serve", "--port",
+                               str(port), "--workers", "1"],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        for _ in range(300):
+            try:
+                urllib.request.urlopen(base + "/api/site", timeout=2).read()
+                break
+            except OSError:
+                time.sleep(0.1)
+        from playwright.sync_api import sync_playwright
+
+        with sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=ARGS)
+            page = browser.new_page(viewport={"width": 1280, "height": 800})
+            page.goto(base + "/")
+            page.wait_for_selector("body[data-ready=true]", timeout=60000)
+            info = page.evaluate("""(pct) => {
+              const rm = window.rovermap, d = rm.traverse.data;
+              const idx = d.diamonds[d.diamonds.length >> 1];
+              rm.view.setCenter(rm.traverse.position(idx));
+              rm.view.setResolution(rm.fullResolution * 100 / pct);
+              rm.select(idx);
+              return {n: d.n, idx, anchors: d.anchors.size, version: rm.sync.version};
+            }""", a.percent)
+            page.wait_for_function("() => !window.rovermap.loading.busy", timeout=60000)
+            page.wait_for_timeout(500)
+            box = page.locator("#map").bounding_box()
+            cx, cy = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+            # reference: the idle page
+            page.evaluate(RECORDER)
+            page.wait_for_timeout(int(a.seconds * 1000))
+            idle_frames, _ = page.evaluate(STOP)
+            # the drag: round and round a 60 px circle
+            page.mouse.move(cx, cy)
+            page.mouse.down()
+            page.mouse.move(cx + 2, cy)
+            page.evaluate(RECORDER)
+            t0 = time.monotonic()
+            moves = 0
+            while time.monotonic() - t0 < a.seconds:
+                ang = moves * 0.15
+                page.mouse.move(cx + 60 * math.sin(ang), cy - 60 + 60 * math.cos(ang))
+                moves += 1
+            drag_frames, bends = page.evaluate(STOP)
+            page.mouse.up()
+            page.wait_for_function(f"() => window.rovermap.sync.version > {info['version']}",
+                                   timeout=30000)
+            page.evaluate("() => window.rovermap.sync.edit('undo', "
+                          "(b) => window.rovermap.api.undo(b))")
+            browser.close()
+    finally:
+        server.terminate()
+        try:
+            server.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            server.kill()
+    idle, drag = stats(idle_frames), stats(drag_frames)
+    bend_mean = sum(bends) / len(bends) if bends else math.nan
+    bend_max = max(bends) if bends else math.nan
+    print(f"site: {info['n']} traverse points, dragging location {info['idx']} "
+          f"({info['anchors']} corrected locations: the whole path re-bends), "
+          f"zoom {a.percent:g} %, {a.seconds:g} s, {moves} pointer moves, "
+          f"{len(bends)} re-bends")
+    print(f"{'':8} {'frames':>7} {'mean ms':>8} {'p95 ms':>8} {'max ms':>8} {'fps':>7}")
+    for name, s in (("idle", idle), ("drag", drag)):
+        print(f"{name:8} {s['n']:7d} {s['mean']:8.2f} {s['p95']:8.2f} {s['max']:8.2f} "
+              f"{s['fps']:7.1f}")
+    print(f"re-bend (fabric.restretchAround + refresh): mean {bend_mean:.2f} ms, "
+          f"max {bend_max:.2f} ms per frame")
+    print(f"ratios drag/idle: mean {drag['mean'] / idle['mean']:.2f}, "
+          f"p95 {drag['p95'] / idle['p95']:.2f}, fps {drag['fps'] / idle['fps']:.2f}")
+    ok = drag["fps"] >= 59.0
+    print(json.dumps({"idle": idle, "drag": drag, "bend_mean_ms": bend_mean,
+                      "target_fps": 60, "meets_target": ok}))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
