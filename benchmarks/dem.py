@@ -60,13 +60,17 @@ def make_cloud(n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     return pts[pick], inten[pick]
 
 
-def best(fn, repeat: int) -> tuple[float, object]:
-    out, t_best = None, float("inf")
+def best(fn, repeat: int) -> tuple[float, float, object]:
+    """(best wall seconds, CPU seconds of that run summed over threads, result)."""
+    out, t_best, c_best = None, float("inf"), float("nan")
     for _ in range(repeat):
+        c = time.process_time()
         t = time.perf_counter()
         out = fn()
-        t_best = min(t_best, time.perf_counter() - t)
-    return t_best, out
+        dt = time.perf_counter() - t
+        if dt < t_best:
+            t_best, c_best = dt, time.process_time() - c
+    return t_best, c_best, out
 
 
 def gdal_grid(points: np.ndarray, work: Path) -> tuple[float, np.ndarray]:
@@ -111,14 +115,16 @@ def run(n: int, repeat: int, gdal_budget: float, skip_scipy: bool, work: Path) -
     t = time.perf_counter()
     pts, inten = make_cloud(n)
     r = np.hypot(pts[:, 0], pts[:, 1])
-    print(f"\n== {n:,} points (synthesised in {time.perf_counter() - t:.1f} s; "
+    print(f"\n== {n:,} points, load average {os.getloadavg()[0]:.1f} "
+          f"(synthesised in {time.perf_counter() - t:.1f} s; "
           f"range quartiles {np.percentile(r, 25):.1f} / {np.median(r):.1f} / "
           f"{np.percentile(r, 75):.1f} m) ==")
     dem.dem_and_overhead(pts[:1000], inten[:1000])  # warm-up (thread pool, page faults)
-    t_both, (d, img) = best(lambda: dem.dem_and_overhead(pts, inten), repeat)
-    t_dem, _ = best(lambda: dem.height_map(pts), repeat)
-    t_grid, g = best(lambda: dem.height_map(pts, median=0), repeat)
-    t_ovr, _ = best(lambda: dem.overhead_image(pts, inten), repeat)
+    t_both, c_both, (d, img) = best(lambda: dem.dem_and_overhead(pts, inten), repeat)
+    t_dem, c_dem, _ = best(lambda: dem.height_map(pts), repeat)
+    t_grid, c_grid, g = best(lambda: dem.height_map(pts, median=0), repeat)
+    t_med, c_med, _ = best(lambda: dem.median_filter_valid(g), repeat)
+    t_ovr, c_ovr, _ = best(lambda: dem.overhead_image(pts, inten), repeat)
     valid = int((~np.isnan(d)).sum())
     print(f"valid 2 cm cells: {valid:,} of 2,250,000; overhead 1 cm pixels: "
           f"{int((img[..., -1] > 0).sum()):,}")
@@ -139,22 +145,23 @@ def run(n: int, repeat: int, gdal_budget: float, skip_scipy: bool, work: Path) -
         t_sp, sp = scipy_median(g)
 
     rows = [
-        ("gridding (highest point per 2 cm cell)", t_grid, t_gg),
-        ("NaN-aware 7x7 median over valid cells", t_dem - t_grid, t_sp),
-        ("DEM total", t_dem, t_gg + t_sp),
-        ("overhead image (1 cm, intensity of the winner)", t_ovr, float("nan")),
-        ("DEM + overhead image (dem_and_overhead)", t_both, float("nan")),
+        ("gridding (highest point per 2 cm cell)", t_grid, c_grid, t_gg),
+        ("NaN-aware 7x7 median over valid cells", t_med, c_med, t_sp),
+        ("DEM total (height_map)", t_dem, c_dem, t_gg + t_sp),
+        ("overhead image (1 cm, intensity of the winner)", t_ovr, c_ovr, float("nan")),
+        ("DEM + overhead image (dem_and_overhead)", t_both, c_both, float("nan")),
     ]
-    print(f"{'step':50s} {'rovermap':>10s} {'GIS':>10s} {'speed-up':>9s}")
-    for name, a, b in rows:
+    print(f"{'step':48s} {'rovermap':>9s} {'(CPU)':>8s} {'GIS':>9s} {'speed-up':>9s}")
+    for name, a, c, b in rows:
         su = f"{b / a:8.0f}x" if np.isfinite(b) and a > 0 else "      n/a"
-        bs = f"{b:9.3f}s" if np.isfinite(b) else "       n/a"
-        print(f"{name:50s} {a:9.3f}s {bs} {su}")
+        bs = f"{b:8.3f}s" if np.isfinite(b) else "      n/a"
+        print(f"{name:48s} {a:8.3f}s {c:7.3f}s {bs} {su}")
     print(f"  gdal_grid -a maximum: {gg_note}; GIS median: scipy generic_filter(np.nanmedian)"
           + (" (skipped)" if skip_scipy else ""))
-    print(f"  target: 1 M points to DEM + overhead image in < 0.5 s on 2 cores -> "
-          f"{'MET' if n != 1_000_000 or t_both < 0.5 else 'NOT MET'} "
-          f"({t_both:.3f} s at {n:,} points)")
+    if n == 1_000_000:
+        print(f"  target: 1 M points to DEM + overhead image in < 0.5 s on 2 cores -> "
+              f"{'MET' if t_both < 0.5 else 'NOT MET'} ({t_both:.3f} s wall, {c_both:.3f} s "
+              f"CPU; load average now {os.getloadavg()[0]:.1f})")
     if sp is not None:
         ours = dem.median_filter_valid(g)
         both = ~np.isnan(ours)

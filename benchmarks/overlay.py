@@ -86,10 +86,10 @@ def mosaic_rgba(seed: int, res: float, holes: str = "brief") -> np.ndarray:
     """
     rng = np.random.default_rng(seed)
     n = math.ceil(30.0 / res)
-    c = (np.arange(n) + 0.5) * res - n * res / 2
-    x, y = np.meshgrid(c, -c)
+    c = ((np.arange(n) + 0.5) * res - n * res / 2).astype(np.float32)
+    x, y = c[None, :], -c[:, None]                                  # broadcast, not meshgrid
     r = np.hypot(x, y)
-    th = np.degrees(np.arctan2(y, x)) % 360
+    th = np.degrees(np.arctan2(y, x)) % np.float32(360)
     valid = (r <= 15.0) & (r >= 0.5)                                # 1 m hole under the rover
     if rng.random() < 0.6:                                          # partial: a sector
         a0, span = rng.uniform(0, 360), rng.uniform(90, 300)
@@ -106,17 +106,18 @@ def mosaic_rgba(seed: int, res: float, holes: str = "brief") -> np.ndarray:
             j1 = min(n, int((px + ln + wd - c[0]) / res) + 2)
             i0 = max(0, int((-py - ln - wd - c[0]) / res))
             i1 = min(n, int((-py + ln + wd - c[0]) / res) + 2)
-            dx, dy = x[i0:i1, j0:j1] - px, y[i0:i1, j0:j1] - py
+            dx, dy = x[:, j0:j1] - px, y[i0:i1, :] - py
             along = dx * np.cos(aa) + dy * np.sin(aa)
             across = -dx * np.sin(aa) + dy * np.cos(aa)
             valid[i0:i1, j0:j1] &= ~((along >= 0) & (along <= ln) & (np.abs(across) <= wd))
         sparse = np.clip((r - 11.0) / 4.0, 0, 1) * 0.25             # few returns near the rim
-        valid &= rng.random(r.shape) >= sparse
-    base = rng.uniform(60, 220, 3)
+        valid &= rng.random(r.shape, dtype=np.float32) >= sparse
+    base = rng.uniform(60, 220, 3).astype(np.float32)
     shade = 0.75 + 0.25 * np.sin(x * rng.uniform(0.5, 3)) * np.cos(y * rng.uniform(0.5, 3))
-    rgb = np.clip(base[None, None, :] * shade[..., None] + rng.normal(0, 8, (n, n, 1)), 0, 255)
+    shade = shade + rng.standard_normal((n, n), dtype=np.float32) * np.float32(0.05)
     out = np.zeros((n, n, 4), np.uint8)
-    out[..., :3] = rgb.astype(np.uint8)
+    for b in range(3):
+        out[..., b] = np.clip(base[b] * shade, 0, 255).astype(np.uint8)
     out[..., 3] = np.where(valid, 255, 0)
     out[~valid, :3] = 0
     return out
@@ -168,7 +169,7 @@ def _make_one(job: tuple[int, int, float, str, str, str]) -> tuple[int, dict[str
 
 def generate(root: Path, n: int, res: float, fmt: str, holes: str, seed: int, workers: int
              ) -> Project:
-    params = {"n": n, "res": res, "fmt": fmt, "holes": holes, "seed": seed, "v": 3}
+    params = {"n": n, "res": res, "fmt": fmt, "holes": holes, "seed": seed, "v": 4}
     manifest = root / "bench.json"
     if manifest.exists() and json.loads(manifest.read_text()) == params:
         return Project(root, create=False)

@@ -1,8 +1,8 @@
 """Browser tests: the real server (`rovermap serve`) on a small project, driven through
 Debian's Chromium with Python Playwright.
 
-The project comes from ``rovermap demo --size 1024 --no-serve`` when that command exists;
-until it does, :mod:`fixture_project` builds an equivalent small project with the library.
+The project comes from ``rovermap demo --size 1024 --no-navcam --no-serve`` plus three small
+synthetic Navcam mosaics (:mod:`fixture_project`).
 Screenshots go to ``tests/browser/screenshots/`` (git-ignored).
 """
 
@@ -37,12 +37,6 @@ def _rovermap() -> list[str]:
     return [str(exe)] if exe.exists() else [sys.executable, "-m", "rovermap.cli"]
 
 
-def _demo_available() -> bool:
-    r = subprocess.run([*_rovermap(), "demo", "--help"], capture_output=True, text=True,
-                       timeout=60)
-    return r.returncode == 0 and "--no-serve" in r.stdout
-
-
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -55,7 +49,7 @@ def _get_json(url: str) -> Any:
 
 
 def _load_fixture_builder() -> Any:
-    spec = importlib.util.spec_from_file_location("rovermap_browser_fixture",
+    spec = importlib.util.spec_from_file_location("rovermap_browser_mosaics",
                                                   HERE / "fixture_project.py")
     assert spec and spec.loader
     mod = importlib.util.module_from_spec(spec)
@@ -65,15 +59,21 @@ def _load_fixture_builder() -> Any:
 
 @pytest.fixture(scope="session")
 def project_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A small project folder: the demo (1024 px) or, before it exists, the fixture."""
+    """The demo site at 1024 px (256 m square) plus three small synthetic Navcam mosaics."""
     root = tmp_path_factory.mktemp("browser") / "data"
-    if _demo_available():
-        # --no-navcam: the mosaics take minutes to build and the suite has ~3 minutes
-        subprocess.run([*_rovermap(), "--data", str(root), "demo", "--size", "1024",
-                        "--no-navcam", "--no-serve"], check=True, timeout=300,
-                       capture_output=True)
-    else:
-        _load_fixture_builder().build(root)
+    # --no-navcam: the demo's mosaics take minutes to build and the suite has ~3 minutes
+    r = subprocess.run([*_rovermap(), "--data", str(root), "demo", "--size", "1024",
+                        "--no-navcam", "--no-serve"], timeout=300, capture_output=True,
+                       text=True)
+    if r.returncode != 0:
+        raise RuntimeError(f"rovermap demo failed:\n{r.stderr[-3000:]}")
+    from rovermap.project import Project
+
+    proj = Project(root, create=False)
+    has_mosaics = bool(proj.mosaics())
+    proj.close()
+    if not has_mosaics:
+        _load_fixture_builder().add_mosaics(root)
     return root
 
 

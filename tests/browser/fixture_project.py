@@ -1,9 +1,9 @@
-"""A tiny project folder for the browser tests, built with the library (no `rovermap demo`).
+"""Synthetic Navcam mosaics for the browser tests' project.
 
-Used only while ``rovermap demo`` is not available: a 1024 x 1024 px basemap at 0.25 m/px
-(extent [-128, -128, 128, 128] site metres) tiled with Pillow following docs/api.md's
-pyramid.json contract, a 200-point traverse with a diamond (>= 3 stereo pairs) every 20 points,
-three places and one observation record.  Everything is synthetic and deterministic.
+``rovermap demo --no-navcam`` builds the site in seconds; its Navcam mosaics take minutes, so
+the tests give three of its Navcam locations a small synthetic mosaic instead: a 30 m disc
+(0.05 m/px, RGBA, transparent outside and under the rover) tiled with Pillow following
+docs/api.md's pyramid.json contract (extent relative to the location).  Deterministic.
 """
 
 from __future__ import annotations
@@ -15,29 +15,15 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from rovermap.body import SiteFrame
-from rovermap.models import Place, Traverse
 from rovermap.project import Project
 
-SIZE = 1024
-RES = 0.25
 TILE = 256
-EXTENT = [-SIZE * RES / 2, -SIZE * RES / 2, SIZE * RES / 2, SIZE * RES / 2]
+MOSAIC_RES = 0.05
+MOSAIC_SIDE_M = 30.0
 
 
-def basemap_array() -> np.ndarray:
-    """RGB uint8 (row, col): gradients plus a 32-px grid, so pixel values tell places apart."""
-    r, c = np.mgrid[0:SIZE, 0:SIZE]
-    img = np.zeros((SIZE, SIZE, 3), dtype=np.uint8)
-    img[..., 0] = (c * 255 // (SIZE - 1)).astype(np.uint8)
-    img[..., 1] = (r * 255 // (SIZE - 1)).astype(np.uint8)
-    img[..., 2] = 90
-    grid = (r % 32 == 0) | (c % 32 == 0)
-    img[grid] = (230, 230, 230)
-    return img
-
-
-def write_pyramid(dest: Path, img: np.ndarray) -> dict:
+def write_pyramid(dest: Path, img: np.ndarray, *, res: float, extent: list[float],
+                  kind: str = "mosaic") -> dict:
     """Tile ``img`` into ``dest/{z}/{x}/{y}.png`` and write ``pyramid.json`` last."""
     h, w = img.shape[:2]
     max_zoom = max(0, math.ceil(math.log2(max(w, h) / TILE)))
@@ -55,47 +41,41 @@ def write_pyramid(dest: Path, img: np.ndarray) -> dict:
                 p.parent.mkdir(parents=True, exist_ok=True)
                 tile.save(p)
     info = {
-        "kind": "image", "format": "png", "ext": "png", "tile_size": TILE,
-        "width": w, "height": h, "max_zoom": max_zoom, "resolution": RES,
-        "extent": EXTENT, "path": "{z}/{x}/{y}.png", "bands": 3, "dtype": "uint8",
-        "source": "synthetic-basemap.png",
+        "kind": kind, "format": "png", "ext": "png", "tile_size": TILE,
+        "width": w, "height": h, "max_zoom": max_zoom, "resolution": res,
+        "extent": extent, "path": "{z}/{x}/{y}.png", "bands": img.shape[2],
+        "dtype": "uint8",
+        "source": "synthetic-mosaic.png",
     }
     (dest / "pyramid.json").write_text(json.dumps(info))
     return info
 
 
-def traverse() -> Traverse:
-    """A meandering 200-point path from (-100, -80) to about (100, 90)."""
-    n = 200
-    t = np.linspace(0.0, 1.0, n)
-    x = -100 + 200 * t
-    y = -80 + 170 * t + 12 * np.sin(t * 6 * math.pi)
-    pairs = np.where(np.arange(n) % 20 == 10, 4, 0)
-    pairs[-1] = 3
-    return Traverse.from_xy(np.column_stack([x, y]), sol=np.arange(n) // 10 + 100,
-                            site=np.arange(n) // 50 + 1, drive=np.arange(n) % 50 * 10,
-                            pairs=pairs)
+def mosaic_array() -> np.ndarray:
+    """A 30 m disc of Navcam-like texture (RGBA; transparent outside, a hole in the middle)."""
+    n = int(MOSAIC_SIDE_M / MOSAIC_RES)
+    r, c = np.mgrid[0:n, 0:n]
+    d = np.hypot(r - n / 2, c - n / 2) * MOSAIC_RES
+    img = np.zeros((n, n, 4), dtype=np.uint8)
+    v = (128 + 60 * np.sin(r / 7.0) * np.cos(c / 5.0)).astype(np.uint8)
+    img[..., 0] = img[..., 1] = img[..., 2] = v
+    img[..., 3] = np.where((d < 14.0) & (d > 0.6), 255, 0).astype(np.uint8)
+    return img
 
 
-def build(root: Path) -> Path:
-    """Create the fixture project in ``root`` (empty or absent) and return it."""
-    p = Project(root)
-    p.set_site(SiteFrame.from_reference(lat=-1.9462, lon=354.4734), name="Fixture site")
-    info = write_pyramid(p.tiles_dir / "basemap", basemap_array())
-    p.add_layer("basemap", "Synthetic basemap", "image", info)
-    # a second image layer, for the layer list tests: a half-transparent red square
-    img2 = np.zeros((SIZE, SIZE, 3), dtype=np.uint8)
-    img2[..., 0] = 200
-    info2 = write_pyramid(p.tiles_dir / "overlay", img2)
-    p.add_layer("overlay", "Red overlay", "image", info2, opacity=0.3, visible=False)
-    trav = traverse()
-    p.set_traverse(trav)
-    p.add_places([
-        Place("Alpha crater", -60.0, 40.0, "feature"),
-        Place("Bravo rock", 20.0, -30.0, "target"),
-        Place("Charlie ridge", 70.0, 70.0, "feature"),
-    ])
-    p.add_location_meta([(int(trav.site[10]), int(trav.drive[10]), "observation",
-                          {"instrument": "Pancam", "sequence": "P2530"})])
+def add_mosaics(root: Path, count: int = 3) -> list[int]:
+    """Give ``count`` Navcam locations of the project in ``root`` a synthetic mosaic pyramid
+    (extent relative to the location, docs/api.md); returns their traverse indices."""
+    p = Project(root, create=False)
+    trav = p.traverse()
+    assert trav is not None
+    points = [int(i) for i in np.flatnonzero(trav.pairs >= 3)[:count]]
+    half = MOSAIC_SIDE_M / 2
+    img = mosaic_array()
+    for i in points:
+        layer = f"mosaic-test-{i}"
+        info = write_pyramid(p.tiles_dir / layer, img, res=MOSAIC_RES,
+                             extent=[-half, -half, half, half], kind="mosaic")
+        p.add_mosaic(i, layer, f"navcam/{i}/dem.tif", info)
     p.close()
-    return root
+    return points

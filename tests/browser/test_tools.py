@@ -151,8 +151,11 @@ def test_layer_visibility_opacity_order(map_page, api):
     restored = _layers(api)
     assert restored[top["id"]]["position"] == top["position"]
     assert restored[top["id"]]["visible"] is was
-    # persisted: a new page shows the same state
-    api.patch(f"/api/layers/{top['id']}", json={"opacity": top["opacity"]})
+    slider = mp.page.locator(f".rm-layer[data-layer='{top['id']}'] .rm-layer-opacity")
+    slider.fill(str(top["opacity"]))
+    slider.dispatch_event("change")
+    mp.page.wait_for_timeout(300)
+    assert _layers(api)[top["id"]]["opacity"] == pytest.approx(top["opacity"])
 
 
 def test_place_labels(map_page, api):

@@ -277,3 +277,71 @@ def test_readme_screenshot(map_page, api):
     path = mp.shot("readme")
     (Path(__file__).resolve().parents[2] / "docs" / "screenshot.png").write_bytes(
         path.read_bytes())
+
+
+SHOWN = "[...rm.mosaics.byPoint.keys()].filter(p => rm.mosaics.layerOf(p).getVisible())"
+
+
+def test_mosaics_follow_their_location(map_page, api):
+    mp = map_page
+    mosaics = api.get("/api/mosaics").json()
+    assert mosaics, "the test project has Navcam mosaics"
+    points = [m["point"] for m in mosaics]
+    idx = points[0]
+    t0 = _trav(api)
+    pos = mp.js("rm.traverse.position(arg)", idx)
+    # from 50 % only
+    for pct, shown in ((40, False), (50, True)):
+        mp.set_view(pos, pct)
+        assert mp.js("rm.mosaics.layerOf(arg).isVisible(rm.view)", idx) is shown, pct
+    # centred on the location's corrected position
+    assert mp.js("rm.mosaics.byPoint.get(arg).grid.shift", idx) == pytest.approx(pos)
+    _select(mp, idx, percent=200)
+    px, py = mp.pixel_of(*pos)
+    page = mp.page
+    page.mouse.move(px, py)
+    page.mouse.down()
+    for k in range(1, 11):
+        page.mouse.move(px + 4 * k, py + 3 * k)
+    page.wait_for_timeout(100)
+    live = mp.js("rm.traverse.position(arg)", idx)
+    assert live != pytest.approx(pos)
+    assert mp.js("rm.mosaics.byPoint.get(arg).grid.shift", idx) == pytest.approx(live)
+    assert mp.js("rm.mosaics.layerOf(arg).getOpacity()", idx) == 0.5  # see-through while dragged
+    # mosaics of other moved locations follow too
+    for other in points[1:]:
+        assert mp.js("rm.mosaics.byPoint.get(arg).grid.shift", other) == pytest.approx(
+            mp.js("rm.traverse.position(arg)", other))
+    mp.shot("mosaic-drag")
+    page.mouse.up()
+    _wait_version(mp, t0["version"] + 1)
+    assert mp.js("rm.mosaics.layerOf(arg).getOpacity()", idx) == 1
+    assert mp.js("rm.mosaics.byPoint.get(arg).grid.shift", idx) == pytest.approx(
+        _trav(api)["anchors"][str(idx)])
+    # "Show only this mosaic"
+    page.wait_for_selector("#details .d-only")
+    page.check("#details .d-only")
+    visible = mp.js(SHOWN)
+    assert visible == [idx]
+    page.uncheck("#details .d-only")
+    visible = mp.js(SHOWN)
+    assert sorted(visible) == sorted(points)
+    page.click("#undo")
+    _wait_version(mp, t0["version"] + 2)
+
+
+def test_undo_right_after_a_nudge_is_not_a_conflict(map_page, api):
+    """Ctrl+Z during the nudge debounce sends the nudge, then undoes it (edits are queued)."""
+    mp = map_page
+    t0 = _trav(api)
+    idx = _diamonds(t0)[1]
+    _select(mp, idx)
+    mp.page.locator("#map").focus()
+    mp.page.keyboard.press("ArrowDown")
+    mp.page.keyboard.press("Control+Z")
+    _wait_version(mp, t0["version"] + 2)
+    assert mp.page.locator("#message").is_hidden(), mp.page.locator("#message").inner_text()
+    t1 = _trav(api)
+    assert t1["anchors"] == t0["anchors"]
+    kinds = [h["kind"] for h in api.get("/api/history").json()[-2:]]
+    assert kinds == ["move", "undo"], kinds

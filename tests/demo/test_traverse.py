@@ -58,7 +58,7 @@ def test_smooth_headings(traverse: DemoTraverse) -> None:
     """Within a drive the heading turns by at most a bounded curvature (arcs)."""
     same = np.diff(traverse.drive_index) == 0
     dh = (np.diff(traverse.true_heading) + 180) % 360 - 180
-    assert np.abs(dh[same[1:]] if same.size > dh.size else dh[same]).max() <= 15.0
+    assert np.abs(dh[same]).max() <= 15.0
 
 
 def test_mer_numbering(traverse: DemoTraverse) -> None:

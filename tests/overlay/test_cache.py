@@ -38,7 +38,7 @@ def test_build_masks_round_trip(tmp_path: Path) -> None:
     assert path == d / "masks.npz" and not list(d.glob(".*tmp*"))
     mm = MosaicMasks.load(path)
     for k, m in masks.items():
-        assert mm.exists(*k)
+        assert mm.exists(*k) and mm.has_data(*k) == bool(m.any())
         t = mm.tile(*k)
         if not m.any():
             assert t is None

@@ -130,3 +130,19 @@ def test_bad_position_is_an_input_error(tmp_path: Path, one_tile_mosaic: Make) -
     proj, _ = _project(tmp_path, one_tile_mosaic)
     with pytest.raises(InputError, match="position"):
         overlay_plan(proj, 0, 0, 0, {0: "here"}, grid=GRID)
+
+
+def test_downlinked_mosaic_invalidates_only_its_tiles(tmp_path: Path, one_tile_mosaic: Make
+                                                      ) -> None:
+    proj, pos = _project(tmp_path, one_tile_mosaic)
+    near = overlay_plan(proj, 0, 0, 0, pos, grid=GRID)
+    far = overlay_plan(proj, 0, 2, 0, pos, grid=GRID)
+    _, info = one_tile_mosaic("mosaic-3", _full())
+    (proj.tiles_dir / "mosaic-3").symlink_to(tmp_path / "tiles" / "mosaic-3")
+    proj.add_mosaic(3, "mosaic-3", "", info)                    # on top, over mosaic 2
+    pos = {**pos, 3: (40.0, 0.0)}
+    again = overlay_plan(proj, 0, 0, 0, pos, grid=GRID)
+    assert again["cached"] and again["tiles"] == near["tiles"]
+    d = overlay_plan(proj, 0, 2, 0, pos, grid=GRID)
+    assert [t["point"] for t in far["tiles"]] == [2]
+    assert not d["cached"] and [t["point"] for t in d["tiles"]] == [3]

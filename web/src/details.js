@@ -12,6 +12,7 @@ import { formatSite, formatLonLat } from './format.js';
  * @property {(idx: number, x: number, y: number) => void} move   Typed position entry.
  * @property {(idx: number) => void} reset                        Remove the correction.
  * @property {(idx: number, only: boolean) => void} showOnly      "Show only this mosaic".
+ * @property {(idx: number, where: 'front' | 'back') => void} order  Mosaic draw order.
  * @property {() => void} close
  */
 
@@ -147,7 +148,15 @@ export class DetailsPanel {
         this.only = cb.checked;
         this.cb.showOnly(loc.idx, cb.checked);
       });
-      parts.push(el('label', { class: 'rm-only' }, [cb, ' Show only this mosaic']));
+      const front = el('button', { type: 'button', class: 'd-front',
+        title: 'Draw this mosaic above the others' }, ['To front']);
+      front.addEventListener('click', () => this.cb.order(loc.idx, 'front'));
+      const back = el('button', { type: 'button', class: 'd-back',
+        title: 'Draw this mosaic below the others' }, ['To back']);
+      back.addEventListener('click', () => this.cb.order(loc.idx, 'back'));
+      parts.push(el('div', { class: 'rm-mosaic' }, [
+        el('label', { class: 'rm-only' }, [cb, ' Show only this mosaic']), ' ', front, ' ', back,
+      ]));
     }
     const hist = el('ol', { class: 'd-history' });
     for (const h of loc.history || []) {

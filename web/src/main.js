@@ -116,7 +116,14 @@ export async function start() {
       }
       mosaics?.update();
     },
+    onStream: (v) => {
+      if (mosaics && v.mosaics_version !== undefined && v.mosaics_version !== mosaicsVersion) {
+        mosaicsVersion = v.mosaics_version;
+        mosaics.load();
+      }
+    },
   });
+  let mosaicsVersion = site.mosaics_version;
   sync.traverseVersion = site.traverse_version ?? -1;
   const select = (/** @type {number} */ idx) => {
     tview.select(idx);
@@ -135,6 +142,15 @@ export async function start() {
     reset: (idx) => sync.edit(`the reset of location ${idx}`,
       (base) => api.resetCorrection(idx, base)),
     showOnly: () => mosaics?.update(),
+    order: async (idx, where) => {
+      try {
+        await api.setMosaicOrder(idx, where);
+        await mosaics?.load();
+      } catch (err) {
+        messages.show(`Could not reorder the mosaic: ${/** @type {Error} */ (err).message}`,
+          'error');
+      }
+    },
     close: () => select(-1),
   });
   await sync.reload();
@@ -201,7 +217,8 @@ export async function start() {
         sync.hold = true;
         rebender.begin(idx);
       }
-      const [x, y] = nudges.nudge(idx, tview.position(idx), off);
+      const at = tview.position(idx);
+      const [x, y] = nudges.nudge(idx, [at[0], at[1]], off);
       rebender.moveTo(x, y);
     } else if (e.key === 'Escape' && idx >= 0 && !rebender?.active) {
       select(-1);
@@ -227,9 +244,8 @@ export async function start() {
     await mosaics.load();
   } catch (err) {
     mosaics = null;
-    if (!String(/** @type {Error} */ (err).message).includes('mosaics.js')) {
-      messages.show(`Mosaics unavailable: ${/** @type {Error} */ (err).message}`, 'error');
-    }
+    console.error(err);
+    messages.show(`Mosaics unavailable: ${/** @type {Error} */ (err).message}`, 'error');
   }
 
   const handle = {

@@ -59,6 +59,7 @@ export function createMap({ target, extent, fullResolution }) {
     maxResolution: Math.max(span / 32, fullResolution * 100),
     constrainResolution: false,
     smoothResolutionConstraint: false,
+    enableRotation: false, // north up: bearings and the mosaics' placement assume it
   });
   const dragZoom = new DragZoom({ condition: rightButton, duration: 150, className: 'rm-dragzoom' });
   const map = new Map({

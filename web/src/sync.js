@@ -14,6 +14,7 @@ import { fromJson } from './traverse.js';
  * @property {import('./status.js').Messages} messages
  * @property {import('./loading.js').LoadingIndicator} loading
  * @property {() => void} [onReload]  After every reload (refresh the details panel, mosaics).
+ * @property {(versions: any) => void} [onStream]  Every event of the change stream.
  */
 
 export class Sync {
@@ -23,6 +24,7 @@ export class Sync {
     this.messages = options.messages;
     this.loading = options.loading;
     this.onReload = options.onReload || (() => {});
+    this.onStream = options.onStream || (() => {});
     /** @type {number} The version shown. */
     this.version = -1;
     /** @type {number} The traverse import version shown. */
@@ -37,6 +39,8 @@ export class Sync {
     this.held_ = false;
     /** Number of reloads done (tests). */
     this.reloads = 0;
+    /** @type {Promise<any>} The edit queue. */
+    this.queue_ = Promise.resolve();
   }
 
   /** Load the traverse now (coalescing concurrent calls). */
@@ -96,6 +100,7 @@ export class Sync {
       if (v.version > this.version || reimported) {
         this.reload();
       }
+      this.onStream(v);
     });
   }
 
@@ -105,7 +110,19 @@ export class Sync {
    * @param {(base: number) => Promise<{version: number}>} send
    * @returns {Promise<boolean>} True when the server took it.
    */
-  async edit(what, send) {
+  edit(what, send) {
+    // one edit at a time, each based on the version the previous one produced
+    const run = this.queue_.then(() => this.edit_(what, send));
+    this.queue_ = run.catch(() => {});
+    return run;
+  }
+
+  /**
+   * @param {string} what
+   * @param {(base: number) => Promise<{version: number}>} send
+   * @returns {Promise<boolean>}
+   */
+  async edit_(what, send) {
     const base = this.version;
     try {
       const r = await send(base);

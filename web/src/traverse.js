@@ -2,7 +2,8 @@
  * @module traverse
  * The rover traverse on the map (paper II): the corrected path as a white line, a diamond at
  * each location with three or more Navcam stereo pairs (shown from 5 % zoom), and the selected
- * location.  The path's flat coordinates are shared with drag.js, which bends them in place.
+ * location.  The path's flat coordinates (one Float64Array, drawn as pieces that view it) are
+ * shared with drag.js, which bends them in place.
  */
 import Feature from 'ol/Feature.js';
 import LineString from 'ol/geom/LineString.js';
@@ -21,6 +22,12 @@ export const DIAMOND_MIN_PERCENT = 5;
 export const TRAVERSE_Z = 2000;
 /** Hit tolerance for clicking a diamond, CSS pixels. */
 export const HIT_PX = 9;
+/**
+ * Points per line piece.  The path is drawn as pieces that share the one coordinate buffer
+ * (`Float64Array.subarray` views, overlapping by one point), so that the renderer skips pieces
+ * outside the view and a drag invalidates only the pieces it bends.
+ */
+export const PIECE = 256;
 
 /**
  * @typedef {Object} TraverseData  `GET /api/traverse`, with typed arrays.
@@ -85,14 +92,17 @@ export class TraverseView {
     this.map = map;
     /** @type {TraverseData | null} */
     this.data = null;
-    this.line = new LineString([]);
+    /** @type {LineString[]} The path's pieces (views of `data.corrected`). */
+    this.pieces = [];
+    // with its spatial index, so that only the pieces in view are drawn
+    this.lineSource = new VectorSource();
     this.diamondGeom = new MultiPoint([]);
     this.selectedGeom = new Point([0, 0]);
     /** @type {number} Selected location index or -1. */
     this.selected = -1;
     const common = { updateWhileInteracting: true, updateWhileAnimating: true };
     this.lineLayer = new VectorLayer({
-      source: new VectorSource({ features: [new Feature(this.line)] }),
+      source: this.lineSource,
       style: [
         new Style({ stroke: new Stroke({ color: 'rgba(0,0,0,0.55)', width: 4 }) }),
         new Style({ stroke: new Stroke({ color: '#ffffff', width: 2 }) }),
@@ -124,6 +134,8 @@ export class TraverseView {
     map.addLayer(this.selectedLayer);
     /** @type {Float64Array} Diamond coordinates, flat. */
     this.diamondFlat = new Float64Array(0);
+    /** @type {((lo: number, hi: number) => void)[]} Called after points [lo, hi) moved. */
+    this.onRefresh = [];
   }
 
   /** True when diamonds are drawn at the current zoom. */
@@ -138,7 +150,16 @@ export class TraverseView {
    */
   setData(data) {
     this.data = data;
-    this.line.setFlatCoordinates('XY', /** @type {any} */ (data.corrected));
+    const c = data.corrected;
+    this.pieces = [];
+    for (let i = 0; i < Math.max(1, data.n - 1); i += PIECE) {
+      const end = Math.min(data.n, i + PIECE + 1);
+      const g = new LineString([]);
+      g.setFlatCoordinates('XY', /** @type {any} */ (c.subarray(2 * i, 2 * end)));
+      this.pieces.push(g);
+    }
+    this.lineSource.clear(true);
+    this.lineSource.addFeatures(this.pieces.map((g) => new Feature(g)));
     this.diamondFlat = new Float64Array(2 * data.diamonds.length);
     this.diamondGeom.setFlatCoordinates('XY', /** @type {any} */ (this.diamondFlat));
     this.refresh(0, data.n);
@@ -174,10 +195,18 @@ export class TraverseView {
       this.diamondFlat[2 * k] = pts[2 * dia[k]];
       this.diamondFlat[2 * k + 1] = pts[2 * dia[k] + 1];
     }
-    this.line.changed();
+    // piece k holds points [k * PIECE, (k + 1) * PIECE]
+    const k0 = Math.max(0, Math.floor((lo - 1) / PIECE));
+    const k1 = Math.min(this.pieces.length - 1, Math.floor(Math.max(0, hi - 1) / PIECE));
+    for (let k = k0; k <= k1; k++) {
+      this.pieces[k].changed();
+    }
     this.diamondGeom.changed();
     if (this.selected >= lo && this.selected < hi) {
       this.selectedGeom.setCoordinates(this.position(this.selected));
+    }
+    for (const f of this.onRefresh) {
+      f(lo, hi);
     }
   }
 

@@ -22,6 +22,7 @@ import math
 import os
 import shutil
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -392,18 +393,17 @@ def demo_params(size: int, seed: int, long: bool, dense: bool) -> dict[str, Any]
 def _clear(project: Project, meta: dict[str, Any] | None) -> None:
     """Remove a previous demo build (its layers, places, metadata, corrections, mosaics)."""
     layer_ids = list((meta or {}).get("layers", {}).values())
+    drop: Callable[[Project, str], Any] | None
     try:
-        from ..pyramid import remove_layer
+        from ..pyramid import remove_layer as drop
     except ImportError:
-        remove_layer = None
+        drop = None
     for lid in layer_ids:
-        try:
-            if remove_layer is not None:
-                remove_layer(project, lid)
+        with contextlib.suppress(NotFoundError):
+            if drop is not None:
+                drop(project, lid)
             else:
                 project.remove_layer(lid)
-        except NotFoundError:
-            pass
     for m in project.mosaics():
         with contextlib.suppress(NotFoundError):
             project.remove_layer(m["layer_id"])
@@ -413,6 +413,7 @@ def _clear(project: Project, meta: dict[str, Any] | None) -> None:
         for table in ("places", "location_meta", "events", "mosaics", "traverse_points"):
             db.execute(f"DELETE FROM {table}")
         db.execute("DELETE FROM meta WHERE key = 'demo'")
+    project.set_meta("mosaics_version", int(project.get_meta("mosaics_version", 0)) + 1)
     shutil.rmtree(demo_dir(project.root), ignore_errors=True)
 
 

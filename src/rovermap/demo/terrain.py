@@ -202,8 +202,8 @@ class _Channels:
         xs = np.arange(i0, i1 + 1) * LATTICE_M
         ys = np.arange(j0, j1 + 1) * LATTICE_M
         nb = self.coarse.shape[0]
-        wx, cx = _interp_matrix((xs - self.coarse_x0) / self.coarse_dx, nb)
-        wy, cy = _interp_matrix((ys - self.coarse_x0) / self.coarse_dx, nb)
+        wx, cx = _interp_matrix(np.asarray((xs - self.coarse_x0) / self.coarse_dx, float), nb)
+        wy, cy = _interp_matrix(np.asarray((ys - self.coarse_x0) / self.coarse_dx, float), nb)
         sub = self.coarse[np.ix_(cy, cx)]
         out = np.empty((ys.size, xs.size, 4))
         for c in range(4):
@@ -387,7 +387,7 @@ class Terrain:
         # keep the landing site (the traverse start) free of large random craters
         keep &= ~((d > 3.0) & (np.hypot(cx, cy) < d + 20 * self.scale))
         cx, cy, d, fresh = cx[keep], cy[keep], d[keep], fresh[keep]
-        self.named_craters = [
+        self.named_craters: list[dict[str, Any]] = [
             {"name": nm, "x": x, "y": y, "diameter": dd, "freshness": f}
             for nm, x, y, dd, f in named
         ]
@@ -407,7 +407,7 @@ class Terrain:
         return {"x": self.crater_x, "y": self.crater_y, "diameter": self.crater_d,
                 "freshness": self.crater_fresh}
 
-    def _crater_terms(self, x: FloatArray, y: FloatArray) -> tuple[FloatArray, ...]:
+    def _crater_terms(self, x: FloatArray, y: FloatArray) -> tuple[Any, ...]:
         """Crater height, floor-ness, rim-outcrop-ness and ejecta-ness at points."""
         n = x.size
         p, c = self._crater_index.pairs(x, y)
@@ -569,7 +569,7 @@ class Terrain:
         fv = v - iv
         i0, i1, j0, j1 = int(iu.min()), int(iu.max()) + 1, int(iv.min()), int(iv.max()) + 1
         nbox = (i1 - i0 + 1) * (j1 - j0 + 1)
-        if nbox <= max(2 * x.size, 4096):
+        if nbox <= min(max(32 * x.size, 4096), 1 << 22):
             lat = self._ch.lattice(i0, i1, j0, j1).reshape(-1, 4)
             w = i1 - i0 + 1
             base = (iv - j0) * w + (iu - i0)

@@ -284,9 +284,14 @@ def generate_traverse(terrain: Terrain, *, seed: int = 0, long: bool = False,
         gi = 0
         goal = leg.goals[0] if leg.goals else random_goal(leg.box)
         budget = 0.0
+        stalls, seen = 0, len(tru)
         while not done(leg, gi):
             gdist = math.hypot(goal[0] - tx, goal[1] - ty)
-            if gdist < max(6.0, 3.0 if leg.dense else 6.0) or budget > 4 * gdist + 300:
+            if gdist < (3.0 if leg.dense else 6.0) or budget > 4 * gdist + 300:
+                stalls = stalls + 1 if len(tru) == seen else 0
+                seen = len(tru)
+                if stalls > 500:  # no reachable goal is left (a tiny or crowded site)
+                    break
                 gi += 1
                 budget = 0.0
                 if leg.goals and gi >= len(leg.goals):
@@ -408,7 +413,7 @@ def _finish(terrain: Terrain, rng: np.random.Generator, tru: FloatArray, rep: Fl
     brk = np.zeros(n, bool)
     brk[breaks] = True
     site = 1 + np.cumsum(brk)
-    steps = rng.integers(1, 5, size=n)
+    steps = np.asarray(rng.integers(1, 5, size=n))
     steps[0] = 0
     steps[brk] = 0
     cum = np.cumsum(steps)

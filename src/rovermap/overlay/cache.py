@@ -3,9 +3,11 @@
 **Masks.**  The culler needs every candidate tile's data mask (``alpha > 0``) without fetching
 the tile.  :func:`build_masks` precomputes them once per mosaic into ``masks.npz`` beside its
 ``pyramid.json``: for every tile file present its ``(z, x, y)``, whether it has any data, and
-for those with data a packed bitmask (``np.packbits``) of ``tile_size / factor`` cells a side.
-With ``factor > 1`` a cell of the ``may`` mask is set if *any* pixel under it has data and a cell
-of the ``sure`` mask if *all* do (an upper and a lower bound, see :mod:`.cull`).  The file is
+for those with data packed bitmasks (``np.packbits``) of ``tile_size / factor`` cells a side:
+``may`` (``alpha > 0``: the tile may show something) and, where it differs, ``sure``
+(``alpha == 255``: the tile hides what is below).  With ``factor > 1`` a ``may`` cell is set if
+*any* pixel under it may show and a ``sure`` cell if *all* hide (an upper and a lower bound, see
+:mod:`.cull`).  The file is
 written to a temporary name and renamed.  :class:`MaskStore` loads the files lazily, keeps the
 most recently used mosaics in an LRU and rebuilds a file that is missing or older than its
 pyramid.
@@ -35,7 +37,7 @@ from .cull import BoolArray, binarize
 from .index import Bounds, MapGrid, PlacedMosaic, check_info, intersects, level_tiles
 
 MASKS_NAME = "masks.npz"
-MASKS_FORMAT = 1
+MASKS_FORMAT = 2
 
 
 def downsample_masks(mask: BoolArray, factor: int) -> tuple[BoolArray, BoolArray]:
@@ -54,10 +56,12 @@ def downsample_masks(mask: BoolArray, factor: int) -> tuple[BoolArray, BoolArray
     if n % factor or mask.shape[1] != n:
         raise InputError(f"mask of shape {mask.shape} cannot be reduced by {factor}")
     b = mask.reshape(n // factor, factor, n // factor, factor)
-    return b.any(axis=(1, 3)), b.all(axis=(1, 3))
+    return np.asarray(b.any(axis=(1, 3)), bool), np.asarray(b.all(axis=(1, 3)), bool)
 
 
-def _read_mask(path: Path, info: Mapping[str, Any], z: int, x: int, y: int) -> BoolArray:
+def _read_mask(path: Path, info: Mapping[str, Any], z: int, x: int, y: int
+               ) -> tuple[BoolArray, BoolArray]:
+    """``(alpha > 0, alpha == 255)`` of a tile file: what it may show and what it hides."""
     ts = int(info["tile_size"])
     try:
         with Image.open(path) as im:
@@ -74,7 +78,8 @@ def _read_mask(path: Path, info: Mapping[str, Any], z: int, x: int, y: int) -> B
         h = -(-int(info["height"]) // k) - y * ts
         mask[max(h, 0):, :] = False
         mask[:, max(w, 0):] = False
-    return mask
+        return mask, mask
+    return mask, a[..., -1] == 255
 
 
 def _pyramid_text(pyramid_dir: Path) -> str:
@@ -88,10 +93,14 @@ def _pyramid_text(pyramid_dir: Path) -> str:
 def build_masks(pyramid_dir: str | os.PathLike[str], factor: int = 1) -> Path:
     """Write ``masks.npz`` for the pyramid in ``pyramid_dir`` (module docstring); return it.
 
+    ``may`` comes from ``alpha > 0`` (the tile may show something there), ``sure`` from
+    ``alpha == 255`` (it hides what is below; semi-transparent edge pixels do not).
+
     Keys: ``tiles`` (n, 3) int32 ``z, x, y`` of the tile files present; ``nonempty`` (n,)
-    bool; ``may`` and ``sure`` (k, ceil(s*s/8)) uint8 packed masks of the k non-empty tiles
-    (``s = tile_size / factor``); ``factor``, ``tile_size``, ``format``; ``pyramid`` the
-    pyramid.json text the masks were built from.
+    bool; ``may`` (k, ceil(s*s/8)) uint8 packed masks of the k non-empty tiles
+    (``s = tile_size / factor``); ``sure_row`` (k,) int32, the row of ``sure`` holding the
+    tile's sure mask, -1 when it equals ``may``; ``factor``, ``tile_size``, ``format``;
+    ``pyramid`` the pyramid.json text the masks were built from.
     """
     d = Path(pyramid_dir)
     text = _pyramid_text(d)
@@ -107,6 +116,7 @@ def build_masks(pyramid_dir: str | os.PathLike[str], factor: int = 1) -> Path:
     nonempty: list[bool] = []
     may: list[np.ndarray] = []
     sure: list[np.ndarray] = []
+    sure_row: list[int] = []
     pattern = str(info["path"])
     for z in range(int(info["max_zoom"]) + 1):
         nx, ny = level_tiles(info, z)
@@ -115,13 +125,18 @@ def build_masks(pyramid_dir: str | os.PathLike[str], factor: int = 1) -> Path:
                 p = d / pattern.format(z=z, x=x, y=y)
                 if not p.exists():
                     continue
-                m = _read_mask(p, info, z, x, y)
+                m, o = _read_mask(p, info, z, x, y)
                 tiles.append((z, x, y))
                 nonempty.append(bool(m.any()))
                 if nonempty[-1]:
-                    a, s = downsample_masks(m, factor)
+                    a = downsample_masks(m, factor)[0]
+                    s = downsample_masks(o, factor)[1]
                     may.append(np.packbits(a.ravel()))
-                    sure.append(np.packbits(s.ravel()))
+                    if np.array_equal(a, s):
+                        sure_row.append(-1)
+                    else:
+                        sure_row.append(len(sure))
+                        sure.append(np.packbits(s.ravel()))
     nbytes = -(-(ts // factor) ** 2 // 8)
     out = d / MASKS_NAME
     tmp = d / f".{MASKS_NAME}.{os.getpid()}.tmp.npz"
@@ -131,6 +146,7 @@ def build_masks(pyramid_dir: str | os.PathLike[str], factor: int = 1) -> Path:
         nonempty=np.array(nonempty, dtype=bool),
         may=np.array(may, dtype=np.uint8).reshape(-1, nbytes),
         sure=np.array(sure, dtype=np.uint8).reshape(-1, nbytes),
+        sure_row=np.array(sure_row, dtype=np.int32),
         factor=np.int32(factor), tile_size=np.int32(ts), format=np.int32(MASKS_FORMAT),
         pyramid=np.array(text),
     )
@@ -149,6 +165,7 @@ class MosaicMasks:
     """(z, x, y) -> row in ``may``/``sure`` for non-empty tiles, -1 for empty tile files."""
     may: np.ndarray
     sure: np.ndarray
+    sure_row: list[int]
     nbytes_file: int
 
     @classmethod
@@ -163,10 +180,13 @@ class MosaicMasks:
                 k += int(ne)
             factor = int(f["factor"])
             return cls(path, factor, int(f["tile_size"]) // factor, rows,
-                       f["may"], f["sure"], path.stat().st_size)
+                       f["may"], f["sure"], f["sure_row"].tolist(), path.stat().st_size)
 
     def exists(self, z: int, x: int, y: int) -> bool:
         return (z, x, y) in self.rows
+
+    def has_data(self, z: int, x: int, y: int) -> bool:
+        return self.rows.get((z, x, y), -1) >= 0
 
     def tile(self, z: int, x: int, y: int) -> tuple[BoolArray, BoolArray] | None:
         """``(may, sure)`` masks of a tile, None when it has no data or no file."""
@@ -175,9 +195,10 @@ class MosaicMasks:
             return None
         n = self.cells
         may = np.unpackbits(self.may[i], count=n * n).reshape(n, n).view(bool)
-        if self.factor == 1:
+        j = self.sure_row[i]
+        if j < 0:
             return may, may
-        sure = np.unpackbits(self.sure[i], count=n * n).reshape(n, n).view(bool)
+        sure = np.unpackbits(self.sure[j], count=n * n).reshape(n, n).view(bool)
         return may, sure
 
 
@@ -234,10 +255,12 @@ class MaskStore:
             return None
         return self.masks(d).tile(z, x, y)
 
-    def exists(self, mosaic: PlacedMosaic, z: int, x: int, y: int) -> bool:
-        if mosaic.pyramid_dir is None:
+    def has_data(self, mosaic: PlacedMosaic, z: int, x: int, y: int) -> bool:
+        """Whether the tile exists and has a valid pixel (without unpacking its mask)."""
+        d = mosaic.pyramid_dir
+        if d is None or (d not in self._lru and not (d / "pyramid.json").exists()):
             return False
-        return self.masks(mosaic.pyramid_dir).exists(z, x, y)
+        return self.masks(d).has_data(z, x, y)
 
 
 TileKey = tuple[int, int, int]

@@ -32,7 +32,6 @@ from .index import (
     PlacedMosaic,
     ZChoice,
     candidate_tiles,
-    intersects,
 )
 
 PlanEntry = tuple[int, int, int, int]
@@ -92,8 +91,8 @@ def plan_tile(index: MosaicIndex, masks: MaskSource, map_tile_bounds: Bounds,
     cands = list(candidate_tiles(index, map_tile_bounds, map_resolution, z_choice))
     st.candidates += len(cands)
     if not cull:
-        out = [(m.point, mz, mx, my) for m, mz, mx, my in cands
-               if masks.tile(m, mz, mx, my) is not None]
+        has = getattr(masks, "has_data", None) or (lambda *a: masks.tile(*a) is not None)
+        out = [(m.point, mz, mx, my) for m, mz, mx, my in cands if has(m, mz, mx, my)]
         st.with_data += len(out)
         st.drawn += len(out)
         return out
@@ -270,5 +269,5 @@ def overlay_plan(project: Any, z: int, x: int, y: int,
             "version": ov.version, "cached": cached, "tiles": tiles}
 
 
-__all__ = ["DEFAULT_GRID", "Overlay", "PlanEntry", "PlanStats", "intersects", "overlay_plan",
+__all__ = ["DEFAULT_GRID", "Overlay", "PlanEntry", "PlanStats", "overlay_plan",
            "overlay_service", "plan_tile"]

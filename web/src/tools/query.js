@@ -10,7 +10,9 @@ import { siteToLonLat } from '../coords.js';
 import { formatSite, formatLonLat } from '../format.js';
 import { marksLayer } from './markers.js';
 
-/** @implements {import('./tool.js').ClickTool} */
+/** @typedef {import('./tool.js').ClickTool} ClickTool */
+
+/** @implements {ClickTool} */
 export class QueryTool {
   /**
    * @param {import('ol/Map.js').default} map

@@ -13,7 +13,9 @@ import { distance, bearing } from '../geometry.js';
 import { marksLayer } from './markers.js';
 import { line } from './query.js';
 
-/** @implements {import('./tool.js').ClickTool} */
+/** @typedef {import('./tool.js').ClickTool} ClickTool */
+
+/** @implements {ClickTool} */
 export class RulerTool {
   /**
    * @param {import('ol/Map.js').default} map
