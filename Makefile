@@ -48,7 +48,7 @@ pytest: setup web
 	$(BIN)/pytest -q
 
 nodetest: web
-	cd web && node --test spec/
+	cd web && node --test spec/ && npm run --silent typecheck
 
 bench: setup web
 	for b in benchmarks/*.py; do echo "== $$b"; $(BIN)/python $$b --quick || exit 1; done

@@ -196,13 +196,16 @@ def hillshade(
     a = np.asarray(z, dtype=np.float64)
     if a.ndim != 2:
         raise InputError(f"hillshade needs a 2-D height grid, got shape {a.shape}")
-    dx, dy = (cell_m, cell_m) if np.isscalar(cell_m) else cell_m  # type: ignore[misc]
+    if isinstance(cell_m, tuple):
+        dx, dy = float(cell_m[0]), float(cell_m[1])
+    else:
+        dx = dy = float(cell_m)
     p = np.pad(a, 1, mode="edge")
     tl, tc, tr = p[:-2, :-2], p[:-2, 1:-1], p[:-2, 2:]
     ml, mr = p[1:-1, :-2], p[1:-1, 2:]
     bl, bc, br = p[2:, :-2], p[2:, 1:-1], p[2:, 2:]
-    gx = ((tr + 2 * mr + br) - (tl + 2 * ml + bl)) / (8.0 * float(dx))
-    gy = ((tl + 2 * tc + tr) - (bl + 2 * bc + br)) / (8.0 * float(dy))
+    gx = ((tr + 2 * mr + br) - (tl + 2 * ml + bl)) / (8.0 * dx)
+    gy = ((tl + 2 * tc + tr) - (bl + 2 * bc + br)) / (8.0 * dy)
     az = math.radians(azimuth)
     alt = math.radians(altitude)
     sx, sy, sz = math.sin(az) * math.cos(alt), math.cos(az) * math.cos(alt), math.sin(alt)
@@ -310,7 +313,9 @@ def _sample_tile(folder: Path, info: dict[str, Any], x: float, y: float) -> list
     with Image.open(tile) as im:
         px = im.getpixel((col % ts, row % ts))
         mode = im.mode
-    vals = [float(v) for v in (px if isinstance(px, tuple) else (px,))]
+    if px is None:
+        return None
+    vals = [float(v) for v in (px if isinstance(px, tuple) else (px,))]  # type: ignore[arg-type]
     if mode in ("RGBA", "LA"):
         if vals[-1] == 0:
             return None

@@ -147,5 +147,5 @@ def test_navcam_at_true_position(tmp_path: Path) -> None:
     np.testing.assert_allclose(prod["position"], p.traverse().xy[i])
     # again: already done, nothing rebuilt
     assert build_navcam(p, t, truth(root), progress=False, limit=1, size_px=96) == 1
-    cloud = np.load(root / "demo" / "clouds" / f"{i}.npz")
+    cloud = np.load(root / "demo" / "clouds" / f"cloud_p{i}.npz")
     assert cloud["points"].shape[1] == 3 and cloud["points"].shape[0] > 1000

@@ -108,6 +108,7 @@ def test_add_builds_registers_and_resumes(project, clouds):
     assert r.exit_code == 0 and "1 location(s) built, 2 already done, 0 failed" in r.output
 
 
+@pytest.mark.slow
 def test_add_on_a_local_dask_cluster_and_an_existing_one(project, clouds):
     from distributed import LocalCluster
 

@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from PIL import Image
 
 from rovermap.errors import InputError
 from rovermap.models import Traverse
@@ -146,3 +147,15 @@ def test_downlinked_mosaic_invalidates_only_its_tiles(tmp_path: Path, one_tile_m
     d = overlay_plan(proj, 0, 2, 0, pos, grid=GRID)
     assert [t["point"] for t in far["tiles"]] == [2]
     assert not d["cached"] and [t["point"] for t in d["tiles"]] == [3]
+
+
+def test_semi_transparent_top_does_not_hide(one_tile_mosaic: Make) -> None:
+    db, ib = one_tile_mosaic("b", _full())
+    da, ia = one_tile_mosaic("a", _full())
+    top = np.zeros((TS, TS, 4), np.uint8)
+    top[...] = (10, 20, 30, 255)
+    top[:, : TS // 2, 3] = 128                       # left half only half opaque
+    Image.fromarray(top, "RGBA").save(da / "0" / "0" / "0.png")
+    ms = [PlacedMosaic(1, "b", ib, 0, (0.0, 0.0), db), PlacedMosaic(2, "a", ia, 1, (0.0, 0.0), da)]
+    # b shows through a's left half: both drawn
+    assert _plan(ms) == [(1, 0, 0, 0), (2, 0, 0, 0)]

@@ -98,7 +98,8 @@ export function stretchSegment(reported, a, b, cax, cay, cbx, cby, out, chordRat
   for (let i = a; i < b; i++) {
     length += Math.hypot(reported[2 * i + 2] - reported[2 * i], reported[2 * i + 3] - reported[2 * i + 1]);
   }
-  const [lo, hi] = chordRatio;
+  const lo = chordRatio[0];
+  const hi = chordRatio[1];
   const rho = length > 0 ? dl / length : 1;
   let w = hi <= lo ? (rho >= lo ? 1 : 0) : smoothstep((rho - lo) / (hi - lo));
   const safe = dl >= MIN_CHORD_M;

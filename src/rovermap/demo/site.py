@@ -7,7 +7,7 @@ Everything derives from ``(size, seed, long, dense)``, stored in the project met
     DATA/demo/dem.tif           the ground-truth orbital DEM: float32, 1 m
     DATA/demo/truth.npz         true_xy, reported_xy, navcam_idx (+ headings, slips, ...)
     DATA/demo/navcam_plan.json  each Navcam location's mosaic azimuth range
-    DATA/demo/clouds/<P>.npz    synthetic Navcam point clouds (when rovermap.navcam exists)
+    DATA/demo/clouds/cloud_p<P>.npz  synthetic Navcam point clouds (when rovermap.navcam exists)
 
 The basemap is the hillshaded terrain times its albedo (sun from the west-north-west at 40
 degrees elevation, as in a HiRISE afternoon image; paper section I) plus mild noise, written
@@ -325,7 +325,7 @@ def build_navcam(project: Project, terrain: Terrain, truth: dict[str, np.ndarray
 
     The cloud is made by :func:`rovermap.navcam.synth.synthesize_cloud` from the ground truth
     at the true position and heading (with the location's mosaic azimuth range), saved as
-    ``DATA/demo/clouds/<P>.npz``, then built into the location's DEM/overhead/pyramid by
+    ``DATA/demo/clouds/cloud_p<P>.npz``, then built into the location's DEM/overhead/pyramid by
     :func:`rovermap.navcam.products.build_location` at the *reported* position, so the mosaic
     visibly misses the basemap's features until the location is corrected.  Locations run in
     ``workers`` processes (default: one per CPU; 1 = in this process).  Returns the number of
@@ -347,7 +347,7 @@ def build_navcam(project: Project, terrain: Terrain, truth: dict[str, np.ndarray
     jobs = []
     built = 0
     for k, i in enumerate(nav.tolist()):
-        f = clouds / f"{i}.npz"
+        f = clouds / f"cloud_p{i}.npz"  # `rovermap navcam add <dir> --point-by-name` reads these
         if f.exists() and is_done(project.root, i, [f]):
             built += 1
             continue

@@ -403,6 +403,19 @@ def _index(web: Path) -> Any:
     return index
 
 
+class CachedStatic(StaticFiles):
+    """Static files with a Cache-Control header (0: always revalidate, by ETag)."""
+
+    def __init__(self, *, directory: Path, max_age: int) -> None:
+        super().__init__(directory=directory)
+        self.cache_control = "no-cache" if max_age <= 0 else f"public, max-age={max_age}"
+
+    def file_response(self, *args: Any, **kwargs: Any) -> Response:
+        resp = super().file_response(*args, **kwargs)
+        resp.headers["Cache-Control"] = self.cache_control
+        return resp
+
+
 def create_app(settings: Settings) -> Any:
     """The ASGI app for the project folder ``settings.data``."""
     project = Project(settings.data, create=True)
@@ -429,9 +442,10 @@ def create_app(settings: Settings) -> Any:
         Route("/api/overlay", overlay),
     ]
     if (web / "src").is_dir():
-        routes.append(Mount("/src", StaticFiles(directory=web / "src")))
+        routes.append(Mount("/src", CachedStatic(directory=web / "src", max_age=0)))
     if (web / "node_modules").is_dir():
-        routes.append(Mount("/vendor", StaticFiles(directory=web / "node_modules")))
+        routes.append(Mount("/vendor", CachedStatic(directory=web / "node_modules",
+                                                    max_age=86400)))
 
     @contextlib.asynccontextmanager
     async def lifespan(app: Starlette) -> AsyncIterator[None]:
