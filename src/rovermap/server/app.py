@@ -24,6 +24,7 @@ from starlette.staticfiles import StaticFiles
 
 from .. import corrections
 from ..errors import InputError, NotFoundError, RovermapError
+from ..navcam.query import query_height
 from ..project import Project
 from .errors import PayloadTooLargeError, rovermap_error
 from .settings import Settings
@@ -190,10 +191,7 @@ def query(request: Request) -> JSONResponse:
 
     out.update(query_layers(p, x, y))
     pos, _, _, _ = st.path()
-    with contextlib.suppress(ImportError):
-        from ..navcam.products import query_height
-
-        out["navcam"] = query_height(p, pos, x, y)
+    out["navcam"] = query_height(p, pos, x, y)
     return JSONResponse(out)
 
 
