@@ -12,12 +12,17 @@ hit rate, cached vs uncached planning, and the share of pixels that differ betwe
 and the full rendering, each beside its target.
 
 The client is modelled as a browser: a tile is fetched once per session (HTTP cache, decoded
-images kept), every map tile is drawn from scratch per view.  Pyramids are 4 cm/pixel at full
-resolution by default (``--resolution``; the real ones are 1-2 cm) to keep generation fast;
-map levels are chosen to match (``z = 13`` of the default grid is 4 cm/pixel).
+images kept) and a map tile is composited again only when its plan or the positions of its
+mosaics changed (as a map library keeps its tile canvases); both modes use the same client.
+Pyramids are 4 cm/pixel at full resolution by default (``--resolution``; the real ones are
+1-2 cm) to keep generation fast; map levels are chosen to match (``z = 13`` of the default grid
+is 4 cm/pixel).  The synthetic area is generated once into ``--out`` (1-2 minutes on 2 cores)
+and reused while its parameters are unchanged.
 
-    .venv/bin/python benchmarks/overlay.py            # full sequence
-    .venv/bin/python benchmarks/overlay.py --quick    # shorter, under a minute
+    .venv/bin/python benchmarks/overlay.py                  # full sequence
+    .venv/bin/python benchmarks/overlay.py --quick          # shorter: ~20 s once generated
+    .venv/bin/python benchmarks/overlay.py --holes rocks    # harder: rock shadows, sparse rim
+    .venv/bin/python benchmarks/overlay.py --project DATA   # the demo's `--dense` mosaics
 """
 
 from __future__ import annotations
@@ -27,8 +32,10 @@ import json
 import math
 import os
 import shutil
+import sqlite3
 import statistics
 import sys
+import tempfile
 import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
@@ -169,7 +176,7 @@ def _make_one(job: tuple[int, int, float, str, str, str]) -> tuple[int, dict[str
 
 def generate(root: Path, n: int, res: float, fmt: str, holes: str, seed: int, workers: int
              ) -> Project:
-    params = {"n": n, "res": res, "fmt": fmt, "holes": holes, "seed": seed, "v": 4}
+    params = {"n": n, "res": res, "fmt": fmt, "holes": holes, "seed": seed, "v": 5}
     manifest = root / "bench.json"
     if manifest.exists() and json.loads(manifest.read_text()) == params:
         return Project(root, create=False)
@@ -188,6 +195,16 @@ def generate(root: Path, n: int, res: float, fmt: str, holes: str, seed: int, wo
         proj.add_mosaic(p, f"mosaic-{p}", "", infos[p])
     manifest.write_text(json.dumps(params))
     return proj
+
+
+def scratch_copy(proj: Project) -> tuple[Project, Path]:
+    """A throw-away project sharing ``proj``'s pyramids (symlink) with a copy of its database,
+    so that the sequence's bring-to-front never changes the project it reads."""
+    tmp = Path(tempfile.mkdtemp(prefix="rovermap-overlay-"))
+    with sqlite3.connect(proj.db_path) as src, sqlite3.connect(tmp / "rovermap.sqlite") as dst:
+        src.backup(dst)
+    (tmp / "tiles").symlink_to(proj.tiles_dir.resolve())
+    return Project(tmp, create=False), tmp
 
 
 # -- the client model --------------------------------------------------------------------------
@@ -362,6 +379,15 @@ def main(argv: list[str] | None = None) -> int:
         src = (f"synthetic: {a.n} mosaics, {a.resolution * 100:g} cm, {a.format}, holes "
                f"{a.holes}, in {out}")
     t_gen = time.perf_counter() - t0
+    proj, scratch = scratch_copy(proj)
+    try:
+        return run(a, proj, src, t_gen)
+    finally:
+        proj.close()
+        shutil.rmtree(scratch, ignore_errors=True)
+
+
+def run(a: argparse.Namespace, proj: Project, src: str, t_gen: float) -> int:
     trav = proj.traverse()
     rows = proj.mosaics()
     if trav is None or not rows:

@@ -319,7 +319,7 @@ def _navcam_job(job: dict[str, Any]) -> dict[str, Any]:
 
 
 def build_navcam(project: Project, terrain: Terrain, truth: dict[str, np.ndarray], *,
-                 seed: int = 0, progress: bool = True, size_px: int = 384,
+                 seed: int = 0, progress: bool = True, size_px: int = 512,
                  limit: int | None = None, workers: int | None = None) -> int:
     """Synthesise each Navcam location's point cloud at its TRUE position and import it.
 

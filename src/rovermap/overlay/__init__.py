@@ -16,23 +16,26 @@ Pipeline, per map tile of the overlay grid (:class:`MapGrid`):
 **Where it runs: on the server**, decided by ``benchmarks/overlay.py`` (320 synthetic mosaics
 of 30 m at 4 cm in 200 x 200 m, 1024 x 1024 px views, a loaded 2-core machine):
 
-* an uncached plan costs about 10 ms per 256 px map tile (median; numpy on one core), a cached
-  one about 0.25 ms (36-53x less), and its JSON is about 1.2-1.6 KB;
-* culling in the browser would first need the masks of every mosaic in view: 3.9 MB of
-  ``masks.npz`` for the 320 mosaics, *more* than the 3-5 MB of tiles the culled client fetches
-  over the whole sequence, plus a JavaScript port of the erosion;
+* an uncached plan costs 4-15 ms per 256 px map tile (median; numpy, one core), a cached one
+  0.1-0.25 ms (19-130x less), and its JSON is about 1.2-1.7 KB;
+* culling in the browser would first need the masks of every mosaic in view: 2.1-2.3 MB of
+  ``masks.npz`` for the sequence, half the 4.4 MB of tiles the culled client fetches in it and
+  most of the 3.5 MB that culling saves, plus a JavaScript port of the pipeline running the
+  same 4-15 ms per map tile on the user's machine;
 * the server already holds what invalidates plans (reorders, corrections, downlinks).
 
 So the server answers ``GET /api/overlay?z=&x=&y=`` (:func:`overlay_plan`) per map tile of the
 overlay grid (:data:`DEFAULT_GRID`, returned with every plan); the browser draws exactly the
-listed mosaic tiles, bottom first, and keeps plans until the next ``version`` event.  Drawing
-each plan clipped to its map tile, or the union of the plans of the visible map tiles in draw
-order, are both within the tolerance (the union only draws more tiles, in the right order).
+listed mosaic tiles, bottom first, and keeps a plan (and the map tile it composited from it)
+until the next ``version`` event.  Drawing each plan clipped to its map tile, or the union of
+the plans of the visible map tiles in draw order, are both within the tolerance (the union only
+adds tiles, in the right order).
 
-**What culling buys** depends on how deep the mosaics overlap, and the erosion-3 culler is within
+**What culling buys** depends on how deeply the mosaics overlap.  The erosion-3 culler is within
 a few per cent of the exact-visibility bound (the tiles that show at least one pixel, which any
-renderer of the same picture must fetch): about 1.8x fewer tiles fetched at 320 mosaics in
-200 x 200 m (2.5x fewer drawn; 0.01 % of pixels differ), 3.4-4.7x at 640 and 7-8.5x at 1280.
+renderer of the same picture must fetch): at 320 mosaics in 200 x 200 m, 1.8x fewer tiles
+fetched (2.5x fewer drawn) with 0.01 % of pixels different; 3.4-4.7x at 640 mosaics, 7-8.5x at
+1280.  With rock shadows and sparse rim returns in every mosaic, 1.7x and 0.49 % different.
 """
 
 from __future__ import annotations
