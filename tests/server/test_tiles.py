@@ -25,7 +25,7 @@ def test_resolved_paths_stay_inside_the_tile_folder(parts):
 
 
 def test_well_formed_tile_paths_resolve():
-    key, file = store.resolve("/tiles/hirise-1/3/10/7.webp")  # type: ignore[misc]
+    _key, file = store.resolve("/tiles/hirise-1/3/10/7.webp")  # type: ignore[misc]
     assert file == f"{store.root}/hirise-1/3/10/7.webp"
     assert store.resolve("/tiles/hirise/3/10/7.exe") is None
     assert store.resolve("/tiles/hi.rise/3/10/7.webp") is None
