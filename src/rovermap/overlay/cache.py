@@ -7,10 +7,11 @@ for those with data packed bitmasks (``np.packbits``) of ``tile_size / factor`` 
 ``may`` (``alpha > 0``: the tile may show something) and, where it differs, ``sure``
 (``alpha == 255``: the tile hides what is below).  With ``factor > 1`` a ``may`` cell is set if
 *any* pixel under it may show and a ``sure`` cell if *all* hide (an upper and a lower bound, see
-:mod:`.cull`).  The file is
-written to a temporary name and renamed.  :class:`MaskStore` loads the files lazily, keeps the
-most recently used mosaics in an LRU and rebuilds a file that is missing or older than its
-pyramid.
+:mod:`.cull`).  ``factor = 1`` is the default: measured on the benchmark's 320 mosaics,
+``factor = 4`` halves the files (2.3 -> 1.2 MB) but plans no faster (they resample instead of
+slicing) and draws 1-6 % more tiles.  The file is written to a temporary name and renamed.
+:class:`MaskStore` loads the files lazily, keeps the most recently used mosaics in an LRU and
+rebuilds a file that is missing or older than its pyramid.
 
 **Plans.**  :class:`OverlayCache` keeps one plan per map tile ``(z, x, y)`` together with the
 *signature* it was computed for (each candidate mosaic's point, layer, draw order and position).
