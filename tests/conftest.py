@@ -19,7 +19,9 @@ from rovermap.body import SiteFrame
 from rovermap.models import Traverse
 from rovermap.project import Project
 
-SHARED = Path(__file__).resolve().parents[2] / "shared"
+SHARED = Path(os.environ.get("ROVERMAP_SHARED")
+              or Path(__file__).resolve().parents[2] / "shared")
+"""The workspace's shared/ folder (../shared from the project root; ROVERMAP_SHARED overrides)."""
 REALDATA = SHARED / "realdata"
 
 

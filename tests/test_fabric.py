@@ -17,9 +17,10 @@ from rovermap.fabric import (
     stretch,
     translate_only,
 )
+from tests.conftest import REALDATA
 
 VECTORS = Path(__file__).parent / "data" / "fabric_vectors.json"
-SPIRIT = (Path(__file__).resolve().parents[2] / "shared" / "realdata" / "traverse"
+SPIRIT = (REALDATA / "traverse"
           / "mer2_spirit" / "MERA-MER2-Spirit_traverse_path.csv")
 
 

@@ -18,8 +18,9 @@ from rovermap.export import export_traverse
 from rovermap.models import Traverse
 from rovermap.places import read_location_meta, read_places
 from rovermap.project import Project
+from tests.conftest import REALDATA
 
-REAL = Path(__file__).resolve().parents[2] / "shared/realdata/orbital/msl_gale_mmgis_test_mission"
+REAL = REALDATA / "orbital/msl_gale_mmgis_test_mission"
 CHEMCAM = REAL / "Layers/ChemCam/chemcam.json"
 EQC0 = "IAU_2015:49910"  # Mars 2000/2015 sphere, equirectangular, clon 0 (MMGIS easting/northing)
 

@@ -13,11 +13,12 @@ from pathlib import Path
 import numpy as np
 import rasterio
 import rasterio.errors
+from tests.conftest import REALDATA
 
 from rovermap.body import MARS, equirectangular_crs
 from rovermap.raster import north_up
 
-REAL_DEM = (Path(__file__).resolve().parents[3] / "shared" / "realdata" / "orbital"
+REAL_DEM = (REALDATA / "orbital"
             / "msl_gale_mmgis_test_mission" / "Data" / "missionDEM.tif")
 
 # Gale crater, in an equirectangular Mars projection with the central meridian at 0

@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 from rovermap.body import SiteFrame
+from tests.conftest import REALDATA
 
-REAL = Path(__file__).resolve().parents[3] / "shared" / "realdata" / "traverse"
+REAL = REALDATA / "traverse"
 SPIRIT_DIR = REAL / "mer2_spirit"
 PERSEVERANCE = REAL / "m2020_perseverance" / "M20_waypoints_sol1110_all.json"
 

@@ -149,10 +149,10 @@ export class DetailsPanel {
         this.cb.showOnly(loc.idx, cb.checked);
       });
       const front = el('button', { type: 'button', class: 'd-front',
-        title: 'Draw this mosaic above the others' }, ['To front']);
+        title: 'Draw this mosaic above the others' }, ['Bring to front']);
       front.addEventListener('click', () => this.cb.order(loc.idx, 'front'));
       const back = el('button', { type: 'button', class: 'd-back',
-        title: 'Draw this mosaic below the others' }, ['To back']);
+        title: 'Draw this mosaic below the others' }, ['Send to back']);
       back.addEventListener('click', () => this.cb.order(loc.idx, 'back'));
       parts.push(el('div', { class: 'rm-mosaic' }, [
         el('label', { class: 'rm-only' }, [cb, ' Show only this mosaic']), ' ', front, ' ', back,

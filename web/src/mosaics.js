@@ -1,27 +1,46 @@
 /**
  * @module mosaics
- * Navcam mosaics on the map (paper II, issue 4): from 50 % zoom each location's mosaic pyramid
- * (`GET /api/mosaics`; its extent is relative to the location) is drawn centred on the
- * location's current corrected position.  Mosaics move live while the path is dragged; the
- * dragged location's mosaic is half transparent so the basemap shows through; "Show only this
- * mosaic" (details panel) hides the others.
+ * Navcam mosaics on the map (paper II and III.C, issues 4 and 5).
  *
- * A mosaic moves without reloading its tiles: its tile grid ({@link MovableTileGrid}) shifts
- * its origin and extent, and OpenLayers places the cached tiles at the new place.
+ * From 50 % zoom each location's mosaic pyramid (`GET /api/mosaics`; its extent is relative
+ * to the location) is drawn centred on the location's current corrected position, tiled like
+ * the basemap: only the level the zoom needs (overlay.js `chooseLevel` at the overlay grid's
+ * resolution) and only the tiles in view are fetched.
+ *
+ * Dynamic overlaying (III.C): by default the mosaic tiles drawn are exactly those the
+ * server's plans list (`GET /api/overlay` for each overlay-grid tile in view, cached per
+ * version in a {@link PlanCache}), bottom first; a tile the pipeline skipped is never
+ * downloaded.  Drawn directly instead (all their tiles in view at the needed level):
+ * - the mosaic being dragged: half transparent, on top, moving live with the location;
+ * - "Show only this mosaic" (details panel): that mosaic alone;
+ * - every mosaic when culling is off (`?overlay=off` in the page URL, or
+ *   `rovermap.mosaics.setCulling(false)`): the reference rendering.
+ *
+ * Everything is drawn by one canvas layer ({@link MosaicOverlay#layer}); each mosaic also
+ * has a state layer (`layerOf(point)`, not on the map) holding its visibility ("Show only"),
+ * opacity (dragging), draw order (zIndex) and the 50 % limit (maxResolution), and a
+ * {@link MovableTileGrid} whose `shift` is the mosaic's current place.
  */
-import TileLayer from 'ol/layer/Tile.js';
-import XYZ from 'ol/source/XYZ.js';
+import Layer from 'ol/layer/Layer.js';
 import TileGrid from 'ol/tilegrid/TileGrid.js';
-import { gridOptions } from './tilegrid.js';
-import { crispWhenMagnified } from './layers.js';
+import { apply as applyTransform } from 'ol/transform.js';
+import { gridOptions, tileUrl } from './tilegrid.js';
 import * as api from './api/client.js';
+import {
+  PlanCache, chooseLevel, gridResolution, gridTileBounds, gridTilesIn, gridZ, mosaicTileBounds, mosaicTilesIn,
+  unionPlans,
+} from './overlay.js';
 
 /** Mosaics appear from this zoom percentage (paper II: 50 %). */
 export const MOSAIC_MIN_PERCENT = 50;
 /** Opacity of the mosaic being dragged (paper II: "partially transparent during the drag"). */
 export const DRAG_OPACITY = 0.5;
-/** z-index base of the mosaics: above the tile layers, below the traverse. */
+/** z-index of the mosaics: above the tile layers, below the traverse. */
 export const MOSAICS_Z = 1000;
+/** Tile images kept in memory. */
+export const IMAGE_CACHE = 1500;
+/** Coarser loaded levels tried while a tile loads (no downloads). */
+const FALLBACK_LEVELS = 4;
 
 /** A tile grid that can be shifted by (dx, dy) metres after construction. */
 export class MovableTileGrid extends TileGrid {
@@ -66,7 +85,31 @@ export class MovableTileGrid extends TileGrid {
   }
 }
 
-/** The mosaic layers. */
+/**
+ * Culling setting from the page URL: `?overlay=off` (or 0/false/no) turns it off.
+ * @param {string} [search]
+ * @returns {boolean}
+ */
+export function cullingFromUrl(search = globalThis.location?.search ?? '') {
+  const v = new URLSearchParams(search).get('overlay');
+  return !(v && ['off', '0', 'false', 'no'].includes(v.toLowerCase()));
+}
+
+/**
+ * @typedef {Object} MosaicState
+ * @property {Layer} layer           State layer (visibility, opacity, zIndex, maxResolution).
+ * @property {MovableTileGrid} grid  `shift`: the location's current position.
+ * @property {any} entry             The `/api/mosaics` entry.
+ * @property {number} rank           Place in the stack, bottom first.
+ */
+
+/**
+ * @typedef {Object} TileImage
+ * @property {HTMLImageElement} img
+ * @property {'loading' | 'loaded' | 'error'} state
+ */
+
+/** The mosaics. */
 export class MosaicOverlay {
   /**
    * @param {import('ol/Map.js').default} map
@@ -75,43 +118,79 @@ export class MosaicOverlay {
    * @param {number} fullResolution  Metres per pixel at 100 %.
    * @param {import('ol/proj/Projection.js').default} projection
    * @param {import('./loading.js').LoadingIndicator} loading
+   * @param {{culling?: boolean}} [options]  Default culling: from the URL (`?overlay=off`).
    */
-  constructor(map, tview, details, fullResolution, projection, loading) {
+  constructor(map, tview, details, fullResolution, projection, loading, options = {}) {
     this.map = map;
     this.tview = tview;
     this.details = details;
     this.fullResolution = fullResolution;
     this.projection = projection;
     this.loading = loading;
-    /** @type {Map<number, {layer: TileLayer<XYZ>, grid: MovableTileGrid, entry: any}>} */
+    /** @type {boolean} Draw from the server's plans (dynamic overlaying). */
+    this.culling = options.culling ?? cullingFromUrl();
+    /** @type {Map<number, MosaicState>} */
     this.byPoint = new Map();
     /** @type {number} Location being dragged, or -1. */
     this.dragged = -1;
+    /** @type {string} Key of the mosaic list shown (draw orders, pyramids). */
+    this.listKey = '';
+    this.maxResolution = ((fullResolution * 100) / MOSAIC_MIN_PERCENT) * (1 + 1e-9);
+    /** @type {Map<string, TileImage>} url -> image, least recently used first. */
+    this.images = new Map();
+    /** @type {Set<string>} Every tile URL this page asked for (tests, benchmark). */
+    this.requested = new Set();
+    /** Tile image requests made (a URL evicted and needed again counts twice). */
+    this.fetches = 0;
+    /** @type {{point: number, url: string}[]} What the last frame drew, in order (tests). */
+    this.drawn = [];
+    this.plans = new PlanCache((z, x, y, signal) => api.getOverlay(z, x, y, signal),
+      () => {
+        this.busy_();
+        this.changed();
+      });
+    this.canvas = document.createElement('canvas');
+    this.canvas.className = 'rm-mosaics';
+    Object.assign(this.canvas.style, { position: 'absolute', left: '0', top: '0',
+      width: '100%', height: '100%', pointerEvents: 'none' });
+    /** The one layer that draws every mosaic. */
+    this.layer = new Layer({
+      render: (fs) => this.render_(/** @type {any} */ (fs)),
+      zIndex: MOSAICS_Z, maxResolution: this.maxResolution,
+      properties: { id: 'mosaics', kind: 'mosaics' },
+    });
+    map.addLayer(this.layer);
     tview.onRefresh.push((lo, hi) => this.follow(lo, hi));
   }
 
-  /** Fetch the mosaic list and build a layer per mosaic. */
+  /** Fetch the mosaic list; plans are dropped only when the list changed. */
   async load() {
     const list = await api.getMosaics();
-    for (const { layer } of this.byPoint.values()) {
-      this.map.removeLayer(layer);
-    }
-    this.byPoint.clear();
-    const maxRes = ((this.fullResolution * 100) / MOSAIC_MIN_PERCENT) * (1 + 1e-9);
-    for (const m of list) {
-      const grid = new MovableTileGrid(gridOptions(m.info));
-      const source = new XYZ({ url: m.tile_url, projection: this.projection, tileGrid: grid,
-        transition: 0, wrapX: false });
-      const layer = new TileLayer({
-        source, zIndex: MOSAICS_Z + m.draw_order, maxResolution: maxRes,
-        properties: { id: `mosaic-${m.point}`, kind: 'mosaic', point: m.point },
-      });
-      crispWhenMagnified(layer, m.info.resolution);
-      this.loading.watch(source);
-      this.map.addLayer(layer);
-      this.byPoint.set(m.point, { layer, grid, entry: m });
+    list.sort((a, b) => (a.draw_order - b.draw_order) || (a.point - b.point));
+    const key = JSON.stringify(list.map((m) => [m.point, m.draw_order, m.tile_url, m.info]));
+    /** @type {Map<number, MosaicState>} */
+    const next = new Map();
+    list.forEach((m, rank) => {
+      const old = this.byPoint.get(m.point);
+      const grid = old && old.entry.tile_url === m.tile_url ? old.grid
+        : new MovableTileGrid(gridOptions(m.info));
+      const layer = old ? old.layer : new Layer({ render: () => /** @type {any} */ (null),
+        maxResolution: this.maxResolution,
+        properties: { id: `mosaic-${m.point}`, kind: 'mosaic', point: m.point } });
+      layer.setZIndex(MOSAICS_Z + m.draw_order);
+      next.set(m.point, { layer, grid, entry: m, rank });
+    });
+    this.byPoint = next;
+    if (key !== this.listKey) {
+      this.listKey = key;
+      this.plans.clear();
     }
     this.update();
+  }
+
+  /** The version plans are valid for: traverse corrections and the mosaic list. */
+  get version() {
+    return `${this.tview.data ? this.tview.data.version : -1}|${this.listKey}`;
   }
 
   /**
@@ -124,25 +203,36 @@ export class MosaicOverlay {
     if (!d) {
       return;
     }
+    let moved = false;
     for (const [point, m] of this.byPoint) {
       if (point >= lo && point < hi && point < d.n) {
         const [x, y] = this.tview.position(point);
-        if (m.grid.setShift(x, y)) {
-          m.layer.changed();
-        }
+        moved = m.grid.setShift(x, y) || moved;
       }
+    }
+    if (moved) {
+      this.changed();
     }
   }
 
-  /** Positions, visibility ("Show only this mosaic") and opacity (dragging). */
+  /** Positions, visibility ("Show only this mosaic"), opacity (dragging), plan version. */
   update() {
     const d = this.tview.data;
     this.follow(0, d ? d.n : 0);
-    const only = this.details.only && this.details.loc ? this.details.loc.idx : -1;
+    const only = this.onlyPoint;
     for (const [point, m] of this.byPoint) {
       m.layer.setVisible(!!d && point < d.n && (only < 0 || point === only));
       m.layer.setOpacity(point === this.dragged ? DRAG_OPACITY : 1);
     }
+    if (this.dragged < 0) {
+      this.plans.setVersion(this.version);
+    }
+    this.changed();
+  }
+
+  /** The location of "Show only this mosaic", or -1. */
+  get onlyPoint() {
+    return this.details.only && this.details.loc ? this.details.loc.idx : -1;
   }
 
   /**
@@ -156,11 +246,236 @@ export class MosaicOverlay {
   }
 
   /**
-   * The mosaic layer of a location (tests).
+   * Culling on (plans) or off (every tile of every mosaic in view).
+   * @param {boolean} on
+   */
+  setCulling(on) {
+    this.culling = on;
+    this.changed();
+  }
+
+  /**
+   * The state layer of a location's mosaic.
    * @param {number} point
-   * @returns {TileLayer<XYZ> | undefined}
+   * @returns {Layer | undefined}
    */
   layerOf(point) {
     return this.byPoint.get(point)?.layer;
+  }
+
+  /** Redraw. */
+  changed() {
+    this.layer.changed();
+  }
+
+  /**
+   * Every tile of mosaic `m` in box `b` at the level for map resolution `mres`.
+   * @param {MosaicState} m
+   * @param {number[]} b
+   * @param {number} mres
+   * @returns {{m: MosaicState, z: number, x: number, y: number, url: string}[]}
+   */
+  direct_(m, b, mres) {
+    const info = m.entry.info;
+    const [px, py] = m.grid.shift;
+    const mz = chooseLevel(info, mres);
+    return mosaicTilesIn(info, px, py, mz, b).map(([z, x, y]) =>
+      ({ m, z, x, y, url: tileUrl(m.entry.tile_url, z, x, y) }));
+  }
+
+  /**
+   * What to draw in a frame, bottom first.
+   * @param {import('ol/Map.js').FrameState} fs
+   * @returns {{m: MosaicState, z: number, x: number, y: number, url: string}[]}
+   */
+  drawList_(fs) {
+    const ext = fs.extent;
+    if (!ext || !this.tview.data) {
+      return [];
+    }
+    const grid = this.plans.grid;
+    const gz = gridZ(grid, fs.viewState.resolution);
+    const mres = gridResolution(grid, gz);
+    const shown = (/** @type {MosaicState | undefined} */ m) => !!m && m.layer.getVisible();
+    const inView = (/** @type {MosaicState} */ m) => {
+      const e = m.grid.getExtent();
+      return e[0] < ext[2] && ext[0] < e[2] && e[1] < ext[3] && ext[1] < e[3];
+    };
+    const only = this.onlyPoint;
+    /** @type {{m: MosaicState, z: number, x: number, y: number, url: string}[]} */
+    let out = [];
+    if (only >= 0) {
+      const m = this.byPoint.get(only);
+      return shown(m) && inView(/** @type {MosaicState} */ (m))
+        ? this.direct_(/** @type {MosaicState} */ (m), ext, mres) : [];
+    }
+    const sorted = [...this.byPoint.values()].sort((a, b) => a.rank - b.rank);
+    if (this.culling) {
+      // plans only for the map tiles that some mosaic meets (none before the list loads)
+      const boxes = sorted.filter((m) => shown(m) && inView(m)).map((m) => m.grid.getExtent());
+      const tiles = gridTilesIn(grid, gz, ext).filter(([z, x, y]) => {
+        const b = gridTileBounds(grid, z, x, y);
+        return boxes.some((e) => e[0] < b[2] && b[0] < e[2] && e[1] < b[3] && b[1] < e[3]);
+      });
+      const { plans } = this.plans.want(tiles);
+      const rank = (/** @type {number} */ p) => this.byPoint.get(p)?.rank ?? -1;
+      for (const t of unionPlans(plans, rank)) {
+        const m = this.byPoint.get(t.point);
+        if (m && t.point !== this.dragged && shown(m)) {
+          out.push({ m, z: t.z, x: t.x, y: t.y, url: t.url });
+        }
+      }
+    } else {
+      for (const m of sorted) {
+        if (m.entry.point !== this.dragged && shown(m) && inView(m)) {
+          out = out.concat(this.direct_(m, ext, mres));
+        }
+      }
+    }
+    const dm = this.byPoint.get(this.dragged);
+    if (dm && shown(dm) && inView(dm)) {
+      out = out.concat(this.direct_(dm, ext, mres));
+    }
+    return out;
+  }
+
+  /**
+   * The image of a tile URL, requested on first use.
+   * @param {string} url
+   * @returns {TileImage}
+   */
+  image_(url) {
+    let t = this.images.get(url);
+    if (t) {
+      this.images.delete(url); // most recently used last
+      this.images.set(url, t);
+      return t;
+    }
+    const img = new Image();
+    img.decoding = 'async';
+    t = { img, state: 'loading' };
+    const tile = t;
+    img.onload = () => {
+      tile.state = 'loaded';
+      this.busy_();
+      this.changed();
+    };
+    img.onerror = () => {
+      tile.state = 'error';
+      this.busy_();
+      this.changed();
+    };
+    this.images.set(url, t);
+    this.requested.add(url);
+    this.fetches++;
+    img.src = api.url(url);
+    return t;
+  }
+
+  /** Update the loading indicator. */
+  busy_() {
+    let n = 0;
+    for (const t of this.images.values()) {
+      n += t.state === 'loading' ? 1 : 0;
+    }
+    this.loading.job('mosaic tiles', n > 0);
+    this.loading.job('overlay plans', this.plans.busy);
+  }
+
+  /**
+   * Drop images not needed now: cancel loads, keep at most IMAGE_CACHE.
+   * @param {Set<string>} needed
+   */
+  trim_(needed) {
+    for (const [url, t] of this.images) {
+      if (t.state === 'loading' && !needed.has(url)) {
+        t.img.onload = t.img.onerror = null;
+        t.img.src = '';
+        this.images.delete(url);
+      }
+    }
+    let extra = this.images.size - IMAGE_CACHE;
+    for (const url of this.images.keys()) {
+      if (extra <= 0) {
+        break;
+      }
+      if (!needed.has(url)) {
+        this.images.delete(url);
+        extra--;
+      }
+    }
+  }
+
+  /**
+   * The custom layer's render function: draw the frame's tiles on the canvas.
+   * @param {import('ol/Map.js').FrameState} fs
+   * @returns {HTMLCanvasElement}
+   */
+  render_(fs) {
+    const canvas = this.canvas;
+    const pr = fs.pixelRatio;
+    const w = Math.round(fs.size[0] * pr);
+    const h = Math.round(fs.size[1] * pr);
+    if (canvas.width !== w || canvas.height !== h) {
+      canvas.width = w;
+      canvas.height = h;
+    }
+    const ctx = /** @type {CanvasRenderingContext2D} */ (canvas.getContext('2d'));
+    ctx.clearRect(0, 0, w, h);
+    const list = this.drawList_(fs);
+    const needed = new Set(list.map((t) => t.url));
+    const res = fs.viewState.resolution;
+    const tf = fs.coordinateToPixelTransform;
+    /** @type {{point: number, url: string}[]} */
+    const drawn = [];
+    for (const t of list) {
+      const info = t.m.entry.info;
+      const [px, py] = t.m.grid.shift;
+      const b = mosaicTileBounds(info, px, py, t.z, t.x, t.y);
+      const p0 = applyTransform(tf, [b[0], b[3]]);
+      const p1 = applyTransform(tf, [b[2], b[1]]);
+      const x0 = Math.round(p0[0] * pr);
+      const y0 = Math.round(p0[1] * pr);
+      const dw = Math.round(p1[0] * pr) - x0;
+      const dh = Math.round(p1[1] * pr) - y0;
+      if (dw <= 0 || dh <= 0) {
+        continue;
+      }
+      ctx.globalAlpha = t.m.layer.getOpacity();
+      const tileRes = info.resolution * 2 ** (info.max_zoom - t.z);
+      ctx.imageSmoothingEnabled = res >= tileRes * 0.999;
+      const im = this.image_(t.url);
+      if (im.state === 'loaded') {
+        ctx.drawImage(im.img, x0, y0, dw, dh);
+        drawn.push({ point: t.m.entry.point, url: t.url });
+        continue;
+      }
+      // while it loads: a coarser level already here, magnified (nothing is downloaded)
+      const ts = info.tile_size;
+      for (let d = 1; d <= FALLBACK_LEVELS && t.z - d >= 0; d++) {
+        const url = tileUrl(t.m.entry.tile_url, t.z - d, t.x >> d, t.y >> d);
+        const parent = this.images.get(url);
+        if (parent && parent.state === 'loaded') {
+          const k = 2 ** d;
+          const sw = ts / k;
+          ctx.drawImage(parent.img, (t.x % k) * sw, (t.y % k) * sw, sw, sw, x0, y0, dw, dh);
+          break;
+        }
+      }
+    }
+    ctx.globalAlpha = 1;
+    this.drawn = drawn;
+    this.trim_(needed);
+    this.busy_();
+    return canvas;
+  }
+
+  /**
+   * Counters (tests, benchmark).
+   * @returns {{tiles: number, urls: number, plans: number, planErrors: number, drawn: number}}
+   */
+  stats() {
+    return { tiles: this.fetches, urls: this.requested.size, plans: this.plans.requests,
+      planErrors: this.plans.errors, drawn: this.drawn.length };
   }
 }

@@ -40,11 +40,12 @@ export function setBase(url) {
  * @param {string} method
  * @param {string} path
  * @param {Object<string, any>} [body]
+ * @param {AbortSignal} [signal]
  * @returns {Promise<any>}
  */
-async function request(method, path, body) {
+async function request(method, path, body, signal) {
   /** @type {RequestInit} */
-  const init = { method, headers: {} };
+  const init = { method, headers: {}, signal };
   if (body !== undefined) {
     init.body = JSON.stringify(body);
     /** @type {Object<string,string>} */ (init.headers)['Content-Type'] = 'application/json';
@@ -142,6 +143,26 @@ export const getMosaics = () => request('GET', '/api/mosaics');
  */
 export const setMosaicOrder = (point, where) =>
   request('POST', `/api/mosaics/${point}/order`, { where });
+
+/**
+ * The overlay plan of map tile (z, x, y) of the overlay grid: the mosaic tiles to draw there,
+ * bottom first (paper III.C).
+ * @param {number} z
+ * @param {number} x
+ * @param {number} y
+ * @param {AbortSignal} [signal]
+ * @returns {Promise<any>} `{z, x, y, bounds, resolution, grid, version, cached,
+ *   tiles: [{point, layer, z, x, y, url}]}`
+ */
+export const getOverlay = (z, x, y, signal) =>
+  request('GET', `/api/overlay?z=${z}&x=${x}&y=${y}`, undefined, signal);
+
+/**
+ * Full URL of a server path (tile images).
+ * @param {string} path
+ * @returns {string}
+ */
+export const url = (path) => base + path;
 
 /**
  * URL of an export download.

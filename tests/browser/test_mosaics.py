@@ -1,0 +1,142 @@
+"""Navcam mosaics on the map (paper II, issue 4): drawn from 50 % zoom at the level the zoom
+needs, centred on the location's corrected position, moving live (and half transparent) while
+the location is dragged, and "Show only this mosaic".  Pixels are read from the mosaics'
+canvas (``rm.mosaics.canvas``), which holds nothing but the mosaics."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from rovermap.overlay import DEFAULT_GRID
+from rovermap.overlay.index import choose_level
+
+pytestmark = pytest.mark.browser
+
+ALPHA = ("(() => { const c = rm.mosaics.canvas; const px = rm.map.getPixelFromCoordinate(arg);"
+         " const r = c.width / rm.map.getSize()[0];"
+         " return c.getContext('2d').getImageData(Math.round(px[0] * r), Math.round(px[1] * r),"
+         " 1, 1).data[3]; })()")
+
+
+def _trav(api):
+    return api.get("/api/traverse").json()
+
+
+def _pos(api, idx):
+    c = _trav(api)["corrected"]
+    return [c[2 * idx], c[2 * idx + 1]]
+
+
+def _select(mp, idx, percent):
+    pos = mp.js("rm.traverse.position(arg)", idx)
+    mp.set_view(pos, percent)
+    px, py = mp.pixel_of(*pos)
+    mp.page.mouse.click(px, py)
+    mp.page.wait_for_selector(f"#details[data-idx='{idx}']")
+    return pos
+
+
+def _wait_version(mp, version):
+    mp.page.wait_for_function(f"() => window.rovermap.sync.version >= {version}", timeout=5000)
+    mp.settle()
+
+
+def _away(api, mosaics, idx):
+    """Unit vector from the other mosaics' centroid to location idx."""
+    me = np.array(_pos(api, idx))
+    others = np.array([_pos(api, m["point"]) for m in mosaics if m["point"] != idx])
+    v = me - others.mean(0)
+    return v / np.linalg.norm(v)
+
+
+def _levels(mp, point):
+    return {int(d["url"].split("/")[3]) for d in mp.js("rm.mosaics.drawn")
+            if d["point"] == point}
+
+
+def test_mosaics_from_50_percent_at_the_level_needed(map_page, api):
+    mp = map_page
+    mosaics = api.get("/api/mosaics").json()
+    m = mosaics[0]
+    idx = m["point"]
+    pos = mp.js("rm.traverse.position(arg)", idx)
+    inside = [pos[0] + 5.0, pos[1]]
+    mp.set_view(pos, 40)
+    assert mp.js("rm.mosaics.drawn.length") == 0 or not mp.js("rm.mosaics.canvas.isConnected")
+    assert not mp.js("rm.mosaics.layer.isVisible(rm.view)")
+    for pct in (50, 100, 400):
+        mp.set_view(pos, pct)
+        assert mp.js("rm.mosaics.canvas.isConnected"), pct
+        assert mp.js(ALPHA, inside) == 255, pct
+        # one level, the one the zoom needs (as the server's plans choose it)
+        res = mp.js("rm.view.getResolution()")
+        gz = round(math.log2(DEFAULT_GRID.res0 / res))
+        assert _levels(mp, idx) == {choose_level(m["info"], DEFAULT_GRID.resolution(gz))}, pct
+    mp.shot("mosaics-400")
+    # centred on the location's corrected position
+    assert mp.js("rm.mosaics.byPoint.get(arg).grid.shift", idx) == pytest.approx(pos)
+
+
+def test_dragged_mosaic_moves_live_and_is_see_through(map_page, api):
+    mp = map_page
+    mosaics = api.get("/api/mosaics").json()
+    idx = mosaics[0]["point"]
+    t0 = _trav(api)
+    pos = _select(mp, idx, 200)
+    u = _away(api, mosaics, idx)
+    probe = [pos[0] + 14.3 * u[0], pos[1] + 14.3 * u[1]]   # just outside the 14 m disc
+    near = [pos[0] + 5 * u[0], pos[1] + 5 * u[1]]
+    assert mp.js(ALPHA, probe) == 0
+    assert mp.js(ALPHA, near) == 255
+    px, py = mp.pixel_of(*pos)
+    res = mp.js("rm.view.getResolution()")
+    step = 3.0 / res / 10  # 3 m in 10 moves, away from the others
+    page = mp.page
+    page.mouse.move(px, py)
+    page.mouse.down()
+    for k in range(1, 11):
+        page.mouse.move(px + u[0] * step * k, py - u[1] * step * k)
+    page.wait_for_timeout(150)
+    mp.page.evaluate("() => new Promise(r => requestAnimationFrame(() => "
+                     "requestAnimationFrame(r)))")
+    live = mp.js("rm.traverse.position(arg)", idx)
+    assert np.hypot(live[0] - pos[0], live[1] - pos[1]) == pytest.approx(3.0, abs=0.2)
+    assert mp.js("rm.mosaics.byPoint.get(arg).grid.shift", idx) == pytest.approx(live)
+    assert mp.js("rm.mosaics.layerOf(arg).getOpacity()", idx) == 0.5
+    a = mp.js(ALPHA, probe)  # now inside the moved disc, drawn half transparent
+    assert 100 <= a <= 160, a
+    assert 100 <= mp.js(ALPHA, near) <= 160
+    mp.shot("mosaic-dragging")
+    page.mouse.up()
+    _wait_version(mp, t0["version"] + 1)
+    assert mp.js("rm.mosaics.layerOf(arg).getOpacity()", idx) == 1
+    assert mp.js(ALPHA, probe) == 255  # dropped: opaque at its new place
+    page.click("#undo")
+    _wait_version(mp, t0["version"] + 2)
+    assert mp.js(ALPHA, probe) == 0
+
+
+def test_show_only_this_mosaic(map_page, api):
+    mp = map_page
+    mosaics = api.get("/api/mosaics").json()
+    points = sorted(m["point"] for m in mosaics)
+    idx = points[1]
+    _select(mp, idx, 50)
+    mp.settle()
+    drawn = lambda: sorted({d["point"] for d in mp.js("rm.mosaics.drawn")})  # noqa: E731
+    assert drawn() == points
+    assert mp.page.locator("#details .d-front").inner_text() == "Bring to front"
+    assert mp.page.locator("#details .d-back").inner_text() == "Send to back"
+    mp.page.check("#details .d-only")
+    mp.settle()
+    assert drawn() == [idx]
+    others = [p for p in points if p != idx]
+    for p in others:
+        assert mp.js(ALPHA, mp.js("rm.traverse.position(arg)", p)) in (0, 255)
+    mp.shot("mosaic-show-only")
+    mp.page.uncheck("#details .d-only")
+    mp.settle()
+    assert drawn() == points

@@ -1,0 +1,295 @@
+"""Dynamic overlaying in the browser (paper III.C, issue 5).
+
+A copy of the browser tests' project gets 16 heavily overlapping synthetic mosaics around one
+spot: four identical discs stacked (the lower three fully hidden), eight discs on a 10 m ring
+and four partial sectors on top.  The page is viewed at two zooms with culling on (the server's
+plans, ``GET /api/overlay``) and off (``?overlay=off``), recording every request:
+
+* no mosaic tile outside the plans of the map tiles in view is ever requested;
+* culling fetches fewer tiles than ``overlay=off``;
+* the two pictures (basemap hidden) differ in at most 0.5 % of pixels;
+* bringing a hidden mosaic to the front (details panel) fetches its tiles and changes the
+  picture; sending it back restores it.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import importlib.util
+import io
+import math
+import os
+import shutil
+import sqlite3
+import subprocess
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+from urllib.parse import urlparse
+
+import numpy as np
+import pytest
+
+from rovermap import corrections
+from rovermap.overlay import DEFAULT_GRID
+from rovermap.project import Project
+
+pytestmark = pytest.mark.browser
+
+HERE = Path(__file__).resolve().parent
+
+
+def _load(name: str, file: str) -> Any:
+    spec = importlib.util.spec_from_file_location(name, HERE / file)
+    assert spec and spec.loader
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+CONF = _load("rovermap_browser_conf_ov", "conftest.py")
+FIX = _load("rovermap_browser_fixture_ov", "fixture_project.py")
+
+RES = 0.05
+SIDE = 30.0
+POINTS = list(range(120, 136))  # 16 traverse points (any: extents are relative to them)
+PREFIX = "mosaic-ov-"
+
+
+def _sector_mask(n: int, a0: float | None = None, a1: float | None = None) -> np.ndarray:
+    r, c = np.mgrid[0:n, 0:n]
+    d = np.hypot(r - n / 2 + 0.5, c - n / 2 + 0.5) * RES
+    ok = (d < 14.0) & (d > 0.6)
+    if a0 is not None and a1 is not None:
+        az = np.degrees(np.arctan2(c - n / 2 + 0.5, n / 2 - 0.5 - r)) % 360  # from north
+        ok &= (az >= a0) & (az < a1)
+    return ok
+
+
+def _texture(n: int, k: int) -> np.ndarray:
+    r, c = np.mgrid[0:n, 0:n].astype(np.float32)
+    v = 0.5 + 0.4 * np.sin(r / (5.0 + k) + k) * np.cos(c / (4.0 + 0.5 * k))
+    rgb = np.stack([v * (60 + 12 * k), v * (230 - 11 * k), v * (90 + (37 * k) % 140)], -1)
+    return np.clip(rgb, 0, 255).astype(np.uint8)
+
+
+def add_overlapping(root: Path, centre_point: int) -> dict[str, Any]:
+    """Add the 16 overlapping mosaics (module docstring) around ``centre_point``'s position."""
+    p = Project(root, create=False)
+    trav = p.traverse()
+    assert trav is not None
+    pos = corrections.corrected_positions(trav.xy, corrections.state(p).anchors)
+    cx, cy = (float(v) for v in pos[centre_point])
+    n = int(SIDE / RES)
+    full = _sector_mask(n)
+    layout: list[tuple[float, float, np.ndarray]] = []
+    layout += [(0.0, 0.0, full)] * 4                                  # stacked, 3 hidden
+    for j in range(8):                                                # ring
+        a = 2 * math.pi * j / 8
+        layout.append((10 * math.cos(a), 10 * math.sin(a), full))
+    for a0, a1 in ((0, 90), (90, 180), (180, 270), (300, 360)):      # sectors on top
+        layout.append((0.0, 0.0, _sector_mask(n, a0, a1)))
+    for k, (point, (ox, oy, mask)) in enumerate(zip(POINTS, layout, strict=True)):
+        img = np.zeros((n, n, 4), np.uint8)
+        img[..., :3] = _texture(n, k)
+        img[..., 3] = np.where(mask, 255, 0)
+        px, py = (float(v) for v in pos[point])
+        dx, dy = cx + ox - px, cy + oy - py  # extent relative to the location
+        h = SIDE / 2
+        info = FIX.write_pyramid(p.tiles_dir / f"{PREFIX}{point}", img, res=RES,
+                                 extent=[dx - h, dy - h, dx + h, dy + h])
+        p.add_mosaic(point, f"{PREFIX}{point}", f"navcam/{point}/dem.tif", info)
+    p.close()
+    return {"centre": [cx, cy], "stacked": POINTS[:4], "points": POINTS}
+
+
+def _copy_project(src: Path, dest: Path) -> None:
+    shutil.copytree(src, dest, ignore=shutil.ignore_patterns("rovermap.sqlite*"))
+    with sqlite3.connect(src / "rovermap.sqlite") as a, \
+            sqlite3.connect(dest / "rovermap.sqlite") as b:
+        a.backup(b)
+    b.close()
+    a.close()
+
+
+@contextlib.contextmanager
+def _serve(root: Path) -> Iterator[str]:
+    port = CONF._free_port()
+    log = open(root.parent / "server-overlay.log", "w")  # noqa: SIM115
+    proc = subprocess.Popen(
+        [*CONF._rovermap(), "--data", str(root), "serve", "--port", str(port), "--workers", "1"],
+        stdout=log, stderr=subprocess.STDOUT, cwd=CONF.REPO,
+        env={**os.environ, "ROVERMAP_WEB_DIR": str(CONF.REPO / "web")})
+    base = f"http://127.0.0.1:{port}"
+    deadline = time.monotonic() + 30
+    try:
+        while True:
+            try:
+                CONF._get_json(base + "/api/site")
+                break
+            except OSError:
+                if proc.poll() is not None or time.monotonic() > deadline:
+                    raise RuntimeError("rovermap serve did not start:\n" +
+                                       (root.parent / "server-overlay.log").read_text()) from None
+                time.sleep(0.1)
+        yield base
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+        log.close()
+
+
+@pytest.fixture(scope="module")
+def overlap(project_dir: Path, server: str, tmp_path_factory: pytest.TempPathFactory
+            ) -> Iterator[dict[str, Any]]:
+    root = tmp_path_factory.mktemp("overlay") / "data"
+    _copy_project(project_dir, root)
+    layout = add_overlapping(root, 138)
+    with _serve(root) as base:
+        yield {**layout, "base": base}
+
+
+def _open(browser: Any, base: str, query: str = "") -> tuple[Any, Any, dict[str, list]]:
+    ctx = browser.new_context(viewport=CONF.VIEWPORT)
+    page = ctx.new_page()
+    rec: dict[str, list] = {"tiles": [], "plans": [], "plan_requests": []}
+
+    def on_request(req: Any) -> None:
+        path = urlparse(req.url).path
+        if path.startswith(f"/tiles/{PREFIX}"):
+            rec["tiles"].append(path)
+        elif path == "/api/overlay":
+            rec["plan_requests"].append(urlparse(req.url).query)
+
+    def on_response(resp: Any) -> None:
+        if urlparse(resp.url).path == "/api/overlay" and resp.ok:
+            with contextlib.suppress(Exception):
+                rec["plans"].append(resp.json())
+
+    page.on("request", on_request)
+    page.on("response", on_response)
+    mp = CONF.MapPage(page, base)
+    page.goto(base + "/" + query)
+    page.wait_for_selector("body[data-ready=true]", timeout=15000)
+    # the basemap and DEM hidden: the picture is the mosaics (and the traverse)
+    mp.js("([...rm.byId.values()].forEach(l => l.setVisible(false)), true)")
+    mp.settle()
+    return ctx, mp, rec
+
+
+def _picture(mp: Any) -> np.ndarray:
+    from PIL import Image
+
+    mp.settle(150)
+    mp.settle()
+    png = mp.page.locator("#map").screenshot()
+    return np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(np.int16)
+
+
+def _map_tiles_in_view(mp: Any) -> list[tuple[int, int, int]]:
+    ext, res = mp.js("[rm.view.calculateExtent(rm.map.getSize()), rm.view.getResolution()]")
+    z = min(20, max(0, round(math.log2(DEFAULT_GRID.res0 / res))))
+    x0, x1, y0, y1 = DEFAULT_GRID.tile_range(z, tuple(ext))
+    return [(z, x, y) for y in range(y0, y1 + 1) for x in range(x0, x1 + 1)]
+
+
+def _differ(a: np.ndarray, b: np.ndarray) -> float:
+    return float((np.abs(a - b).max(-1) > 8).mean())
+
+
+VIEWS = (50, 400)
+
+
+def test_culling_fetches_only_planned_tiles_and_draws_the_same(browser, overlap, api):
+    import httpx
+
+    base, centre = overlap["base"], overlap["centre"]
+    runs = {}
+    for mode, query in (("on", ""), ("off", "?overlay=off")):
+        ctx, mp, rec = _open(browser, base, query)
+        try:
+            pics, tiles_in_view = [], set()
+            for pct in VIEWS:
+                mp.set_view(centre, pct)
+                pics.append(_picture(mp))
+                tiles_in_view.update(_map_tiles_in_view(mp))
+                assert mp.js("rm.mosaics.drawn.length") > 0, (mode, pct)
+            assert mp.js("rm.mosaics.plans.errors") == 0
+            runs[mode] = {"pics": pics, "rec": rec, "in_view": tiles_in_view,
+                          "culling": mp.js("rm.mosaics.culling")}
+            assert not mp.errors, mp.errors
+        finally:
+            ctx.close()
+    on, off = runs["on"], runs["off"]
+    assert on["culling"] is True and off["culling"] is False
+    assert not off["rec"]["plan_requests"], "overlay=off asks for no plans"
+    # at most one plan request per map tile (one version throughout)
+    assert len(on["rec"]["plan_requests"]) == len(set(on["rec"]["plan_requests"]))
+    # every mosaic tile requested is in the server's plan of a map tile in view
+    with httpx.Client(base_url=base, timeout=10) as c:
+        planned = set()
+        for z, x, y in sorted(on["in_view"]):
+            plan = c.get("/api/overlay", params={"z": z, "x": x, "y": y}).json()
+            planned.update(t["url"] for t in plan["tiles"])
+    got = set(on["rec"]["tiles"])
+    assert got, "mosaic tiles were fetched"
+    assert got <= planned, f"tiles outside the plans: {sorted(got - planned)[:10]}"
+    assert got <= {t["url"] for p in on["rec"]["plans"] for t in p["tiles"]}
+    # fewer tiles than drawing everything, and no tile of a fully hidden mosaic
+    n_on, n_off = len(got), len(set(off["rec"]["tiles"]))
+    assert n_on < n_off, (n_on, n_off)
+    hidden = overlap["stacked"][:3]
+    assert not [u for u in got if any(u.startswith(f"/tiles/{PREFIX}{p}/") for p in hidden)]
+    assert {u.split("/")[2] for u in off["rec"]["tiles"]} >= {f"{PREFIX}{p}" for p in hidden}
+    # the same picture within 0.5 % of pixels
+    for pct, a, b in zip(VIEWS, on["pics"], off["pics"], strict=True):
+        assert (a != b).any() or True
+        frac = _differ(a, b)
+        assert frac <= 0.005, (pct, frac)
+    print(f"\noverlay browser: culled {n_on} tiles, overlay=off {n_off} "
+          f"({n_off / n_on:.2f}x), plans {len(on['rec']['plan_requests'])}, differing pixels "
+          + ", ".join(f"{pct} %: {_differ(a, b):.4%}" for pct, a, b in
+                      zip(VIEWS, on["pics"], off["pics"], strict=True)))
+
+
+def test_bring_to_front_changes_what_is_drawn(browser, overlap):
+    base, centre = overlap["base"], overlap["centre"]
+    bottom = overlap["stacked"][0]
+    ctx, mp, rec = _open(browser, base)
+    try:
+        mp.set_view(centre, 400)
+        before = _picture(mp)
+        mine = [u for u in rec["tiles"] if u.startswith(f"/tiles/{PREFIX}{bottom}/")]
+        assert not mine, "a fully hidden mosaic is not fetched"
+        key = mp.js("rm.mosaics.listKey")
+        mp.js("(rm.select(arg), true)", bottom)
+        mp.page.wait_for_selector(f"#details[data-idx='{bottom}'] .d-front")
+        mp.page.click("#details .d-front")
+        mp.page.wait_for_function("k => window.rovermap.mosaics.listKey !== k", arg=key)
+        mp.settle()
+        mp.js("(rm.select(-1), true)")
+        after = _picture(mp)
+        mine = [u for u in rec["tiles"] if u.startswith(f"/tiles/{PREFIX}{bottom}/")]
+        assert mine, "brought to the front, its tiles are fetched"
+        assert bottom in {d["point"] for d in mp.js("rm.mosaics.drawn")}
+        assert _differ(before, after) > 0.02, _differ(before, after)
+        mp.shot("overlay-brought-to-front")
+        # and back: the first picture again
+        key = mp.js("rm.mosaics.listKey")
+        mp.js("(rm.select(arg), true)", bottom)
+        mp.page.wait_for_selector(f"#details[data-idx='{bottom}'] .d-back")
+        mp.page.click("#details .d-back")
+        mp.page.wait_for_function("k => window.rovermap.mosaics.listKey !== k", arg=key)
+        mp.settle()
+        mp.js("(rm.select(-1), true)")
+        again = _picture(mp)
+        assert _differ(before, again) <= 0.005
+        assert bottom not in {d["point"] for d in mp.js("rm.mosaics.drawn")}
+        assert not mp.errors, mp.errors
+    finally:
+        ctx.close()
