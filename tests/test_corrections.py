@@ -108,3 +108,15 @@ def test_replay_matches_an_editor_model(ops):
                 states.append(redo.pop())
             events.append(Correction(i, "", "u", "redo", None, None, None, None))
         assert corrections.replay(events).anchors == states[-1]
+
+
+def test_recorded_from_position_is_where_the_location_was_drawn(project):
+    """The 'from' of a move is the location's position on the corrected path at that time."""
+    corrections.append(project, "move", user="a", base_version=None, point=49, to=(60.0, 9.0))
+    corrections.append(project, "move", user="a", base_version=None, point=149, to=(120.0, 40.0))
+    for point in (20, 49, 99, 160, 199):
+        pos, _ = corrections.current_positions(project)
+        e = corrections.append(project, "move", user="a", base_version=None, point=point,
+                               to=(1.0, 1.0))
+        assert e.from_xy == pytest.approx(tuple(pos[point]), abs=1e-9)
+        corrections.append(project, "undo", user="a", base_version=None)

@@ -45,7 +45,7 @@ class State:
     anchors: Anchors = field(default_factory=dict)
     undo: list[tuple[int, Diff]] = field(default_factory=list)
     redo: list[tuple[int, Diff]] = field(default_factory=list)
-    snapshots: dict[int, Anchors] = field(default_factory=dict)
+    snapshots: dict[int, Anchors] = field(default_factory=dict)  # at restore targets only
     version: int = 0
 
 
@@ -72,6 +72,8 @@ def replay(events: list[Correction]) -> State:
     {5: (1.0, 2.0), 9: (3.0, 4.0)}
     """
     st = State()
+    # Snapshots are kept only where a restore will need them (restore targets).
+    wanted = {ev.target for ev in events if ev.kind == "restore" and ev.target}
     for ev in events:
         diff: Diff | None = None
         if ev.kind == "move":
@@ -97,7 +99,8 @@ def replay(events: list[Correction]) -> State:
             _apply(st.anchors, diff)
             st.undo.append((ev.id, diff))
             st.redo.clear()
-        st.snapshots[ev.id] = dict(st.anchors)
+        if ev.id in wanted:
+            st.snapshots[ev.id] = dict(st.anchors)
         st.version = ev.id
     return st
 
@@ -197,10 +200,21 @@ def append(
 
 
 def _current_position(db: Any, anchors: Anchors, point: int) -> tuple[float, float]:
-    """Where ``point`` is drawn now (reported position stretched by the current anchors)."""
-    xy = _reported(db)
-    pos = corrected_positions(xy, anchors)
-    return float(pos[point, 0]), float(pos[point, 1])
+    """Where ``point`` is drawn now (reported position stretched by the current anchors).
+
+    Only the segment between the anchors around ``point`` is read and stretched: the fabric
+    stretch of a segment depends on nothing else (paper section III.B).
+    """
+    before = [a for a in anchors if a <= point]
+    after = [a for a in anchors if a > point]
+    lo = max(before) if before else 0
+    hi = min(after) if after else point
+    rows = db.execute("SELECT x, y FROM traverse_points WHERE idx BETWEEN ? AND ? ORDER BY idx",
+                      (lo, hi)).fetchall()
+    seg = np.array([tuple(r) for r in rows], dtype=np.float64).reshape(-1, 2)
+    sub = {i - lo: anchors[i] for i in (lo, hi) if i in anchors}
+    pos = corrected_positions(seg, sub)
+    return float(pos[point - lo, 0]), float(pos[point - lo, 1])
 
 
 def _reported(db: Any) -> np.ndarray:
