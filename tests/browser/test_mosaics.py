@@ -65,11 +65,11 @@ def test_mosaics_from_50_percent_at_the_level_needed(map_page, api):
     pos = mp.js("rm.traverse.position(arg)", idx)
     inside = [pos[0] + 5.0, pos[1]]
     mp.set_view(pos, 40)
-    assert mp.js("rm.mosaics.drawn.length") == 0 or not mp.js("rm.mosaics.canvas.isConnected")
+    assert mp.js("rm.mosaics.drawn.length") == 0
     assert not mp.js("rm.mosaics.layer.isVisible(rm.view)")
     for pct in (50, 100, 400):
         mp.set_view(pos, pct)
-        assert mp.js("rm.mosaics.canvas.isConnected"), pct
+        assert mp.js("rm.mosaics.drawn.length") > 0, pct
         assert mp.js(ALPHA, inside) == 255, pct
         # one level, the one the zoom needs (as the server's plans choose it)
         res = mp.js("rm.view.getResolution()")
@@ -93,6 +93,7 @@ def test_dragged_mosaic_moves_live_and_is_see_through(map_page, api):
     assert mp.js(ALPHA, near) == 255
     px, py = mp.pixel_of(*pos)
     res = mp.js("rm.view.getResolution()")
+    rebends = mp.js("rm.rebender.count")  # a counter of the shared page's life: put it back
     step = 3.0 / res / 10  # 3 m in 10 moves, away from the others
     page = mp.page
     page.mouse.move(px, py)
@@ -117,6 +118,7 @@ def test_dragged_mosaic_moves_live_and_is_see_through(map_page, api):
     page.click("#undo")
     _wait_version(mp, t0["version"] + 2)
     assert mp.js(ALPHA, probe) == 0
+    mp.js("(rm.rebender.count = arg, true)", rebends)
 
 
 def test_show_only_this_mosaic(map_page, api):
@@ -133,10 +135,93 @@ def test_show_only_this_mosaic(map_page, api):
     mp.page.check("#details .d-only")
     mp.settle()
     assert drawn() == [idx]
-    others = [p for p in points if p != idx]
-    for p in others:
-        assert mp.js(ALPHA, mp.js("rm.traverse.position(arg)", p)) in (0, 255)
+    me = np.array(mp.js("rm.traverse.position(arg)", idx))
+    probes = []
+    for p in points:
+        if p != idx:
+            q = np.array(mp.js("rm.traverse.position(arg)", p))
+            u = (q - me) / np.linalg.norm(q - me)
+            probe = q + 5 * u  # inside the other mosaic, away from this one
+            if np.linalg.norm(probe - me) > 14.5:
+                probes.append(probe.tolist())
+    assert probes
+    assert [mp.js(ALPHA, pr) for pr in probes] == [0] * len(probes)
     mp.shot("mosaic-show-only")
     mp.page.uncheck("#details .d-only")
     mp.settle()
     assert drawn() == points
+    assert [mp.js(ALPHA, pr) for pr in probes] == [255] * len(probes)
+
+
+# -- the real demo: drag a mosaic from its reported to its true position ------------------------
+def _load(name, file):
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location(name, Path(__file__).parent / file)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.fixture(scope="module")
+def demo_server(tmp_path_factory, browser):
+    pytest.importorskip("rovermap.navcam")
+    from rovermap.demo.site import build_demo
+
+    # the same build as tests/demo/test_alignment.py (build_demo skips what is done)
+    root = tmp_path_factory.getbasetemp() / "demo-navcam" / "data"
+    root.parent.mkdir(parents=True, exist_ok=True)
+    build_demo(root, size=1024, seed=0, progress=False, navcam=3).close()
+    with _load("rovermap_browser_overlay_m", "test_overlay.py")._serve(root) as base:
+        yield root, base
+
+
+def test_drag_a_demo_mosaic_to_its_true_position(browser, demo_server):
+    """Paper II, Fig. 4: the mosaic at its reported position misses the basemap's features;
+    dragged (diamond, mouse) onto the true position it matches them.  Screenshots before,
+    during and after; the aligned one is also docs/mosaic_aligned.png."""
+    import shutil
+
+    from rovermap.demo import truth
+
+    conf = _load("rovermap_browser_conf_m", "conftest.py")
+    root, base = demo_server
+    t = truth(root)
+    idx = int(t["navcam_idx"][0])
+    true_xy = [float(v) for v in t["true_xy"][idx]]
+    ctx = browser.new_context(viewport=conf.VIEWPORT)
+    try:
+        mp = conf.MapPage(ctx.new_page(), base).open()
+        assert idx in [m["point"] for m in mp.js("rm.api.getMosaics()")]
+        pos = mp.js("rm.traverse.position(arg)", idx)
+        mid = [(pos[0] + true_xy[0]) / 2, (pos[1] + true_xy[1]) / 2]
+        mp.set_view(mid, 800)
+        mp.settle()
+        mp.shot("demo-mosaic-reported")
+        px, py = mp.pixel_of(*pos)
+        tx, ty = mp.pixel_of(*true_xy)
+        mp.page.mouse.click(px, py)
+        mp.page.wait_for_selector(f"#details[data-idx='{idx}']")
+        v0 = mp.js("rm.sync.version")
+        page = mp.page
+        page.mouse.move(px, py)
+        page.mouse.down()
+        for k in range(1, 21):
+            page.mouse.move(px + (tx - px) * k / 20, py + (ty - py) * k / 20)
+        page.wait_for_timeout(150)
+        assert mp.js("rm.mosaics.layerOf(arg).getOpacity()", idx) == 0.5
+        mp.shot("demo-mosaic-dragging")
+        page.mouse.up()
+        _wait_version(mp, v0 + 1)
+        mp.js("(rm.select(-1), true)")
+        mp.settle()
+        shot = mp.shot("demo-mosaic-aligned")
+        got = mp.js("rm.traverse.position(arg)", idx)
+        res = mp.js("rm.view.getResolution()")
+        assert np.hypot(got[0] - true_xy[0], got[1] - true_xy[1]) <= 2 * res, (got, true_xy)
+        docs = conf.REPO / "docs" / "mosaic_aligned.png"
+        shutil.copyfile(shot, docs)
+        assert not mp.errors, mp.errors
+    finally:
+        ctx.close()

@@ -248,7 +248,6 @@ def test_culling_fetches_only_planned_tiles_and_draws_the_same(browser, overlap,
     assert {u.split("/")[2] for u in off["rec"]["tiles"]} >= {f"{PREFIX}{p}" for p in hidden}
     # the same picture within 0.5 % of pixels
     for pct, a, b in zip(VIEWS, on["pics"], off["pics"], strict=True):
-        assert (a != b).any() or True
         frac = _differ(a, b)
         assert frac <= 0.005, (pct, frac)
     print(f"\noverlay browser: culled {n_on} tiles, overlay=off {n_off} "

@@ -86,6 +86,20 @@ export class MovableTileGrid extends TileGrid {
 }
 
 /**
+ * A short hash of a string (FNV-1a, 32 bits, hex).
+ * @param {string} s
+ * @returns {string}
+ */
+export function hash(s) {
+  let h = 0x811c9dc5;
+  for (let i = 0; i < s.length; i++) {
+    h ^= s.charCodeAt(i);
+    h = Math.imul(h, 0x01000193) >>> 0;
+  }
+  return h.toString(16);
+}
+
+/**
  * Culling setting from the page URL: `?overlay=off` (or 0/false/no) turns it off.
  * @param {string} [search]
  * @returns {boolean}
@@ -142,6 +156,8 @@ export class MosaicOverlay {
     this.requested = new Set();
     /** Tile image requests made (a URL evicted and needed again counts twice). */
     this.fetches = 0;
+    /** A redraw was asked for and not done yet. */
+    this.renderPending = false;
     /** @type {{point: number, url: string}[]} What the last frame drew, in order (tests). */
     this.drawn = [];
     this.plans = new PlanCache((z, x, y, signal) => api.getOverlay(z, x, y, signal),
@@ -155,11 +171,24 @@ export class MosaicOverlay {
       width: '100%', height: '100%', pointerEvents: 'none' });
     /** The one layer that draws every mosaic. */
     this.layer = new Layer({
-      render: (fs) => this.render_(/** @type {any} */ (fs)),
+      render: (fs, target) => /** @type {any} */ (this.render_(/** @type {any} */ (fs),
+        /** @type {any} */ (target))),
       zIndex: MOSAICS_Z, maxResolution: this.maxResolution,
       properties: { id: 'mosaics', kind: 'mosaics' },
     });
     map.addLayer(this.layer);
+    // a moved view is "loading" until its frame is drawn (tests wait for the tiles it needs)
+    const view = map.getView();
+    view.on(['change:center', 'change:resolution'], () => this.changed());
+    map.on('postrender', () => {
+      if (this.drawn.length && !this.layer.isVisible()) {
+        this.drawn = []; // out of range: nothing drawn
+      }
+      if (this.renderPending && !this.layer.isVisible()) {
+        this.renderPending = false; // out of range: nothing to draw
+        this.loading.job('mosaics', false);
+      }
+    });
     tview.onRefresh.push((lo, hi) => this.follow(lo, hi));
   }
 
@@ -167,7 +196,8 @@ export class MosaicOverlay {
   async load() {
     const list = await api.getMosaics();
     list.sort((a, b) => (a.draw_order - b.draw_order) || (a.point - b.point));
-    const key = JSON.stringify(list.map((m) => [m.point, m.draw_order, m.tile_url, m.info]));
+    const key = hash(JSON.stringify(list.map((m) => [m.point, m.draw_order, m.tile_url,
+      m.info])));
     /** @type {Map<number, MosaicState>} */
     const next = new Map();
     list.forEach((m, rank) => {
@@ -263,8 +293,12 @@ export class MosaicOverlay {
     return this.byPoint.get(point)?.layer;
   }
 
-  /** Redraw. */
+  /** Redraw (and count as loading until the frame is drawn, when the layer is in view). */
   changed() {
+    if (!this.renderPending && this.layer.isVisible()) {
+      this.renderPending = true;
+      this.loading.job('mosaics', true);
+    }
     this.layer.changed();
   }
 
@@ -407,11 +441,14 @@ export class MosaicOverlay {
   }
 
   /**
-   * The custom layer's render function: draw the frame's tiles on the canvas.
+   * The custom layer's render function: draw the frame's tiles on {@link canvas}, then onto
+   * the canvas the layers below drew into (`target`, when it is one of the frame's size), so
+   * that the layers above (places, traverse) keep sharing it; else return our canvas.
    * @param {import('ol/Map.js').FrameState} fs
-   * @returns {HTMLCanvasElement}
+   * @param {HTMLElement | null} [target]
+   * @returns {HTMLElement | null}
    */
-  render_(fs) {
+  render_(fs, target) {
     const canvas = this.canvas;
     const pr = fs.pixelRatio;
     const w = Math.round(fs.size[0] * pr);
@@ -466,8 +503,22 @@ export class MosaicOverlay {
     ctx.globalAlpha = 1;
     this.drawn = drawn;
     this.trim_(needed);
+    this.renderPending = false;
+    this.loading.job('mosaics', false);
     this.busy_();
-    return canvas;
+    const shared = target?.firstElementChild;
+    if (shared instanceof HTMLCanvasElement && shared.width === w && shared.height === h) {
+      if (drawn.length) {
+        const sctx = /** @type {CanvasRenderingContext2D} */ (shared.getContext('2d'));
+        sctx.save();
+        sctx.setTransform(1, 0, 0, 1, 0, 0);
+        sctx.globalAlpha = 1;
+        sctx.drawImage(canvas, 0, 0);
+        sctx.restore();
+      }
+      return /** @type {HTMLElement} */ (target);
+    }
+    return list.length ? canvas : (target ?? null);
   }
 
   /**
