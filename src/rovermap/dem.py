@@ -58,6 +58,7 @@ import numpy.typing as npt
 from .errors import InputError
 
 __all__ = [
+    "fill_gaps",
     "GridSpec",
     "dem_and_overhead",
     "grid_cells",
@@ -382,3 +383,53 @@ def hillshade(
     out = np.clip(shade, 0, 1) * 254 + 1
     bad = ~np.isfinite(out) | np.isnan(z)  # Horn's kernel does not use the centre cell
     return np.where(bad, 0, np.rint(np.nan_to_num(out))).astype(np.uint8)
+
+
+def fill_gaps(img: npt.ArrayLike, levels: int = 4) -> npt.NDArray[np.uint8]:
+    """Fill the sampling gaps of an overhead image from its own coarser levels.
+
+    Far from the rover a Navcam cloud samples the ground more sparsely than 1 cm (the pixel
+    footprint grows with range), so a 1 cm overhead image is a scatter of specks that a map
+    draws as a faint haze.  For k = 1 .. ``levels``, each ``2**k`` x ``2**k`` block with at least
+    one valid pixel has the mean colour of its valid pixels; every still-empty pixel takes the
+    value of the finest such block that contains it.  Gaps narrower than about ``2**levels``
+    pixels (16 cm at 1 cm) are filled; wider holes (under the rover, rock shadows, the mast's
+    blind wedge) stay transparent, and valid pixels are never changed.  The DEM itself
+    (:func:`height_map`) keeps every hole: this is for the picture only (paper III.A, Fig. 4).
+
+    ``img`` is (h, w, c) uint8 with alpha last (grey+alpha or RGBA); returns a new array.
+
+    Examples
+    --------
+    >>> a = np.zeros((8, 8, 2), np.uint8)
+    >>> a[::2, ::2] = (100, 255)                      # a speck every other pixel
+    >>> b = fill_gaps(a, levels=1)
+    >>> int((b[..., 1] == 255).sum()), int(b[1, 1, 0])
+    (64, 100)
+    >>> c = np.zeros((8, 8, 2), np.uint8); c[0, 0] = (50, 255)
+    >>> int((fill_gaps(c, levels=1)[..., 1] > 0).sum())   # only the speck's own 2x2 block
+    4
+    """
+    a = np.asarray(img, dtype=np.uint8)
+    h, w, nb = a.shape
+    out = a.copy()
+    valid = a[..., -1] > 0
+    filled = valid.copy()
+    colour = a[..., :-1].astype(np.float32) * valid[..., None]
+    for k in range(1, levels + 1):
+        f = 1 << k
+        hh, ww = -(-h // f), -(-w // f)
+        ph, pw = hh * f - h, ww * f - w
+        cnt = np.pad(valid, ((0, ph), (0, pw))).reshape(hh, f, ww, f).sum(axis=(1, 3))
+        sums = np.pad(colour, ((0, ph), (0, pw), (0, 0))).reshape(hh, f, ww, f, nb - 1
+                                                                   ).sum(axis=(1, 3))
+        has = cnt > 0
+        mean = np.zeros((hh, ww, nb), np.uint8)
+        mean[..., :-1] = np.round(sums / np.maximum(cnt, 1)[..., None]).clip(0, 255)
+        mean[..., -1] = 255 * has
+        todo = ~filled & np.repeat(np.repeat(has, f, 0), f, 1)[:h, :w]
+        if todo.any():
+            rr, cc = np.nonzero(todo)
+            out[rr, cc] = mean[rr // f, cc // f]
+            filled |= todo
+    return out

@@ -178,11 +178,17 @@ def test_place_labels(map_page, api):
     p0 = places[0]
     mp.set_view([p0["x"], p0["y"]], 100)
     px, py = mp.js("rm.map.getPixelFromCoordinate(arg)", [p0["x"], p0["y"]])
-    grab = """(arg) => { const c = document.querySelector('#map canvas');
-      const r = c.width / c.getBoundingClientRect().width;
-      const d = c.getContext('2d').getImageData(Math.round((arg[0] - 30) * r),
-        Math.round((arg[1] - 22) * r), Math.round(60 * r), Math.round(16 * r)).data;
-      let s = 0; for (let i = 0; i < d.length; i++) s += d[i]; return s; }"""
+    # every canvas of the main map (the mosaics have their own between basemap and labels)
+    grab = """(arg) => { const first = document.querySelector('#map canvas');
+      let s = 0;
+      for (const c of document.querySelectorAll('#map canvas')) {
+        if (c.width !== first.width || c.height !== first.height) continue;  // overview
+        const r = c.width / c.getBoundingClientRect().width;
+        const d = c.getContext('2d').getImageData(Math.round((arg[0] - 30) * r),
+          Math.round((arg[1] - 22) * r), Math.round(60 * r), Math.round(16 * r)).data;
+        for (let i = 0; i < d.length; i++) s += d[i];
+      }
+      return s; }"""
     with_labels = mp.page.evaluate(grab, [px, py])
     mp.js("rm.map.getLayers().getArray().find(l => l.get('id') === 'places').setVisible(false)")
     mp.settle()

@@ -169,6 +169,14 @@ export class MosaicOverlay {
     this.canvas.className = 'rm-mosaics';
     Object.assign(this.canvas.style, { position: 'absolute', left: '0', top: '0',
       width: '100%', height: '100%', pointerEvents: 'none' });
+    // A container of its own class: OpenLayers lets a layer draw into the previous layer's
+    // container only when the class names match, so the traverse and places layers above
+    // start their own canvas instead of drawing into the mosaics'.
+    this.container = document.createElement('div');
+    this.container.className = 'rm-mosaics-layer';
+    Object.assign(this.container.style, { position: 'absolute', width: '100%', height: '100%',
+      pointerEvents: 'none' });
+    this.container.appendChild(this.canvas);
     /** The one layer that draws every mosaic. */
     this.layer = new Layer({
       render: (fs, target) => /** @type {any} */ (this.render_(/** @type {any} */ (fs),
@@ -506,19 +514,9 @@ export class MosaicOverlay {
     this.renderPending = false;
     this.loading.job('mosaics', false);
     this.busy_();
-    const shared = target?.firstElementChild;
-    if (shared instanceof HTMLCanvasElement && shared.width === w && shared.height === h) {
-      if (drawn.length) {
-        const sctx = /** @type {CanvasRenderingContext2D} */ (shared.getContext('2d'));
-        sctx.save();
-        sctx.setTransform(1, 0, 0, 1, 0, 0);
-        sctx.globalAlpha = 1;
-        sctx.drawImage(canvas, 0, 0);
-        sctx.restore();
-      }
-      return /** @type {HTMLElement} */ (target);
-    }
-    return list.length ? canvas : (target ?? null);
+    // The mosaics get a canvas of their own above the basemap layers' shared canvas; the
+    // traverse, places and tool layers above them start a new shared canvas on top.
+    return list.length ? this.container : (target ?? null);
   }
 
   /**

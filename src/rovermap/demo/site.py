@@ -478,8 +478,10 @@ def build_demo(root: str | os.PathLike[str], *, size: int = 8192, seed: int = 0,
         except ImportError as exc:
             tqdm.write(f"rovermap demo: tile pyramids skipped ({exc}); the GeoTIFFs are in {out}")
         else:
-            for key, path, name, kind in (("basemap", basemap, BASEMAP_NAME, "image"),
-                                          ("dem", dem, DEM_NAME, "dem")):
+            # The DEM's shaded relief goes below the HiRISE image (the layer list can swap
+            # them); its heights answer the query tool either way.
+            for key, path, name, kind in (("dem", dem, DEM_NAME, "dem"),
+                                          ("basemap", basemap, BASEMAP_NAME, "image")):
                 if key not in state["layers"]:
                     lay = add_image_layer(project, path, name=name, kind=kind,
                                           progress=progress)

@@ -37,7 +37,7 @@ from affine import Affine
 from rasterio.enums import ColorInterp
 
 from ..body import SiteFrame
-from ..dem import dem_and_overhead, hillshade
+from ..dem import dem_and_overhead, fill_gaps, hillshade
 from ..errors import InputError, NotFoundError, RovermapError
 from .readers import read_cloud
 
@@ -150,8 +150,10 @@ def write_overhead_tif(path: Path, img: npt.ArrayLike, site: SiteFrame, x0: floa
     ci = [ColorInterp.gray, ColorInterp.alpha] if a.shape[-1] == 2 else \
         [ColorInterp.red, ColorInterp.green, ColorInterp.blue, ColorInterp.alpha]
     prof = _profile(site, x0, y0, a.shape[:2], cell_m, size_m, "uint8", a.shape[-1], None)
-    if a.shape[-1] == 4:
-        prof["photometric"] = "RGB"
+    # ALPHA=YES writes the TIFF ExtraSamples tag, so every reader (libvips for the pyramid,
+    # GDAL, QGIS) sees the last band as unassociated alpha, not as a colour band.
+    prof["photometric"] = "RGB" if a.shape[-1] == 4 else "MINISBLACK"
+    prof["alpha"] = "YES"
     _atomic_tif(Path(path), prof, bands, ci)
 
 
@@ -296,7 +298,7 @@ def build_location(
     (out / "product.json").unlink(missing_ok=True)  # not done until rewritten
     x0, y0 = position
     write_dem_tif(out / "dem.tif", dem, sf, x0, y0)
-    write_overhead_tif(out / "overhead.tif", img, sf, x0, y0)
+    write_overhead_tif(out / "overhead.tif", fill_gaps(img), sf, x0, y0)
     info = _build_tiles(root, point, out / "overhead.tif", sf)
     t3 = time.perf_counter()
     prod = {
