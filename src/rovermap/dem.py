@@ -58,9 +58,9 @@ import numpy.typing as npt
 from .errors import InputError
 
 __all__ = [
-    "fill_gaps",
     "GridSpec",
     "dem_and_overhead",
+    "fill_gaps",
     "grid_cells",
     "height_map",
     "hillshade",

@@ -179,8 +179,9 @@ export class MosaicOverlay {
     this.container.appendChild(this.canvas);
     /** The one layer that draws every mosaic. */
     this.layer = new Layer({
-      render: (fs, target) => /** @type {any} */ (this.render_(/** @type {any} */ (fs),
-        /** @type {any} */ (target))),
+      // OpenLayers passes the previous layer's element as a second argument (untyped).
+      render: /** @type {any} */ ((/** @type {any} */ fs, /** @type {any} */ target) =>
+        this.render_(fs, target)),
       zIndex: MOSAICS_Z, maxResolution: this.maxResolution,
       properties: { id: 'mosaics', kind: 'mosaics' },
     });
