@@ -41,27 +41,32 @@ def free_port() -> int:
 
 @contextlib.contextmanager
 def running_server(data: Path, *, port: int | None = None, workers: int = 1,
-                   env: dict[str, str] | None = None) -> Iterator[str]:
-    """Start ``rovermap serve`` on ``data`` in a subprocess; yield its base URL."""
+                   env: dict[str, str] | None = None, log: Path | None = None) -> Iterator[str]:
+    """Start ``rovermap serve`` on ``data`` in a subprocess; yield its base URL.
+
+    The server's output goes to ``log`` (default: ``server.log`` beside ``data``) and is shown
+    when it fails to start.
+    """
     port = port or free_port()
+    log = log or Path(data).parent / "server.log"
     cmd = [sys.executable, "-m", "rovermap", "--data", str(data), "serve", "--port", str(port),
            "--workers", str(workers)]
-    proc = subprocess.Popen(cmd, env={**os.environ, **(env or {})},
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    with open(log, "w") as out:
+        proc = subprocess.Popen(cmd, env={**os.environ, **(env or {})}, stdout=out,
+                                stderr=subprocess.STDOUT)
     url = f"http://127.0.0.1:{port}"
     try:
         deadline = time.monotonic() + 30
         while True:
             if proc.poll() is not None:
-                out = proc.stdout.read().decode() if proc.stdout else ""
-                raise RuntimeError(f"server exited with {proc.returncode}:\n{out}")
+                raise RuntimeError(f"server exited with {proc.returncode}:\n{log.read_text()}")
             try:
                 if httpx.get(f"{url}/api/site", timeout=1).status_code == 200:
                     break
             except httpx.HTTPError:
                 pass
             if time.monotonic() > deadline:
-                raise RuntimeError("server did not start within 30 s")
+                raise RuntimeError(f"server did not start within 30 s:\n{log.read_text()}")
             time.sleep(0.1)
         yield url
     finally:
@@ -72,8 +77,6 @@ def running_server(data: Path, *, port: int | None = None, workers: int = 1,
             except subprocess.TimeoutExpired:
                 proc.kill()
                 proc.wait()
-        if proc.stdout:
-            proc.stdout.close()
 
 
 def make_project(root: Path, n: int = 200, seed: int = 0) -> Project:

@@ -10,18 +10,14 @@ from __future__ import annotations
 
 import contextlib
 import importlib.util
-import json
-import os
-import socket
 import subprocess
 import sys
-import time
-import urllib.request
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import pytest
+from tests.conftest import running_server
 
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parents[1]
@@ -35,17 +31,6 @@ VIEWPORT = {"width": 1280, "height": 800}
 def _rovermap() -> list[str]:
     exe = Path(sys.executable).with_name("rovermap")
     return [str(exe)] if exe.exists() else [sys.executable, "-m", "rovermap.cli"]
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def _get_json(url: str) -> Any:
-    with urllib.request.urlopen(url, timeout=5) as r:
-        return json.loads(r.read())
 
 
 def _load_fixture_builder() -> Any:
@@ -81,36 +66,10 @@ def project_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def server(project_dir: Path) -> Iterator[str]:
     """`rovermap serve` in a subprocess; yields its base URL."""
     if not Path(CHROMIUM).exists():
-        pytest.skip(f"{CHROMIUM} is not installed (apt-get install chromium)")
-    port = _free_port()
-    log = open(project_dir.parent / "server.log", "w")  # noqa: SIM115
-    proc = subprocess.Popen(
-        [*_rovermap(), "--data", str(project_dir), "serve", "--port", str(port),
-         "--workers", "1"],
-        stdout=log, stderr=subprocess.STDOUT, cwd=REPO,
-        env={**os.environ, "ROVERMAP_WEB_DIR": str(REPO / "web")},
-    )
-    base = f"http://127.0.0.1:{port}"
-    deadline = time.monotonic() + 30
-    while True:
-        try:
-            _get_json(base + "/api/site")
-            break
-        except OSError:
-            if proc.poll() is not None or time.monotonic() > deadline:
-                proc.kill()
-                log.close()
-                raise RuntimeError("rovermap serve did not start:\n" +
-                                   (project_dir.parent / "server.log").read_text()) from None
-            time.sleep(0.1)
-    yield base
-    proc.terminate()
-    try:
-        proc.wait(timeout=10)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait()
-    log.close()
+        pytest.fail(f"{CHROMIUM} is not installed: `make test` installs it (apt-get install "
+                    "chromium); the browser tests are never skipped")
+    with running_server(project_dir, env={"ROVERMAP_WEB_DIR": str(REPO / "web")}) as base:
+        yield base
 
 
 @pytest.fixture(scope="session")

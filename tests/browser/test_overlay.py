@@ -18,11 +18,8 @@ import contextlib
 import importlib.util
 import io
 import math
-import os
 import shutil
 import sqlite3
-import subprocess
-import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -30,6 +27,7 @@ from urllib.parse import urlparse
 
 import numpy as np
 import pytest
+from tests.conftest import running_server
 
 from rovermap import corrections
 from rovermap.overlay import DEFAULT_GRID
@@ -113,35 +111,9 @@ def _copy_project(src: Path, dest: Path) -> None:
     a.close()
 
 
-@contextlib.contextmanager
-def _serve(root: Path) -> Iterator[str]:
-    port = CONF._free_port()
-    log = open(root.parent / "server-overlay.log", "w")  # noqa: SIM115
-    proc = subprocess.Popen(
-        [*CONF._rovermap(), "--data", str(root), "serve", "--port", str(port), "--workers", "1"],
-        stdout=log, stderr=subprocess.STDOUT, cwd=CONF.REPO,
-        env={**os.environ, "ROVERMAP_WEB_DIR": str(CONF.REPO / "web")})
-    base = f"http://127.0.0.1:{port}"
-    deadline = time.monotonic() + 30
-    try:
-        while True:
-            try:
-                CONF._get_json(base + "/api/site")
-                break
-            except OSError:
-                if proc.poll() is not None or time.monotonic() > deadline:
-                    raise RuntimeError("rovermap serve did not start:\n" +
-                                       (root.parent / "server-overlay.log").read_text()) from None
-                time.sleep(0.1)
-        yield base
-    finally:
-        proc.terminate()
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-        log.close()
+def _serve(root: Path) -> contextlib.AbstractContextManager[str]:
+    return running_server(root, env={"ROVERMAP_WEB_DIR": str(CONF.REPO / "web")},
+                          log=root.parent / "server-overlay.log")
 
 
 @pytest.fixture(scope="module")
