@@ -47,8 +47,18 @@ RECORDER = """() => {
       window.__bend.push(performance.now() - t0); };
     rb.__timed = true;
   }
+  // time OpenLayers' frame rendering (all layers)
+  const map = window.rovermap.map;
+  window.__render = [];
+  if (!map.__timed) {
+    const orig = map.renderFrame_.bind(map);
+    map.renderFrame_ = (t) => { const t0 = performance.now(); orig(t);
+      window.__render.push(performance.now() - t0); };
+    map.__timed = true;
+  }
 }"""
-STOP = "() => { window.__rec = false; return [window.__frames, window.__bend]; }"
+STOP = ("() => { window.__rec = false; "
+        "return [window.__frames, window.__bend, window.__render]; }")
 
 
 def rovermap() -> list[str]:
@@ -76,6 +86,10 @@ def main() -> int:
     ap.add_argument("--data", type=Path, default=REPO / "benchmarks" / "out" / "long")
     ap.add_argument("--seconds", type=float, default=4.0)
     ap.add_argument("--percent", type=float, default=100.0, help="zoom during the drag")
+    ap.add_argument("--driver", choices=("page", "playwright"), default="page",
+                    help="page: one pointermove per animation frame dispatched inside the page "
+                         "(a mouse on a 60 Hz display); playwright: page.mouse.move over CDP "
+                         "(each move a round trip, so it also measures the test harness)")
     a = ap.parse_args()
     if not (a.data / "rovermap.sqlite").exists():
         print(f"building the --long demo site in {a.data} (a few minutes) ...", flush=True)
@@ -115,7 +129,7 @@ def main() -> int:
             # reference: the idle page
             page.evaluate(RECORDER)
             page.wait_for_timeout(int(a.seconds * 1000))
-            idle_frames, _ = page.evaluate(STOP)
+            idle_frames, _, _ = page.evaluate(STOP)
             # the drag: round and round a 60 px circle
             page.mouse.move(cx, cy)
             page.mouse.down()
@@ -123,11 +137,27 @@ def main() -> int:
             page.evaluate(RECORDER)
             t0 = time.monotonic()
             moves = 0
-            while time.monotonic() - t0 < a.seconds:
-                ang = moves * 0.15
-                page.mouse.move(cx + 60 * math.sin(ang), cy - 60 + 60 * math.cos(ang))
-                moves += 1
-            drag_frames, bends = page.evaluate(STOP)
+            if a.driver == "page":
+                # The same circle, one pointermove per frame, dispatched where OpenLayers
+                # listens during a drag (the document), as a real mouse would deliver them.
+                moves = page.evaluate("""([cx, cy, ms]) => new Promise((done) => {
+                  let k = 0; const t0 = performance.now();
+                  const step = () => {
+                    const ang = k * 0.15; k++;
+                    const ev = new PointerEvent('pointermove', {bubbles: true, cancelable: true,
+                      pointerId: 1, pointerType: 'mouse', isPrimary: true, buttons: 1,
+                      clientX: cx + 60 * Math.sin(ang), clientY: cy - 60 + 60 * Math.cos(ang)});
+                    document.elementFromPoint(cx, cy).dispatchEvent(ev);
+                    if (performance.now() - t0 < ms) requestAnimationFrame(step); else done(k);
+                  };
+                  requestAnimationFrame(step);
+                })""", [cx, cy, a.seconds * 1000])
+            else:
+                while time.monotonic() - t0 < a.seconds:
+                    ang = moves * 0.15
+                    page.mouse.move(cx + 60 * math.sin(ang), cy - 60 + 60 * math.cos(ang))
+                    moves += 1
+            drag_frames, bends, renders = page.evaluate(STOP)
             page.mouse.up()
             page.wait_for_function(f"() => window.rovermap.sync.version > {info['version']}",
                                    timeout=30000)
@@ -143,6 +173,7 @@ def main() -> int:
     idle, drag = stats(idle_frames), stats(drag_frames)
     bend_mean = sum(bends) / len(bends) if bends else math.nan
     bend_max = max(bends) if bends else math.nan
+    print(f"driver: {a.driver}")
     print(f"site: {info['n']} traverse points, dragging location {info['idx']} "
           f"({info['anchors']} corrected locations: the whole path re-bends), "
           f"zoom {a.percent:g} %, {a.seconds:g} s, {moves} pointer moves, "
@@ -153,6 +184,11 @@ def main() -> int:
               f"{s['fps']:7.1f}")
     print(f"re-bend (fabric.restretchAround + refresh): mean {bend_mean:.2f} ms, "
           f"max {bend_max:.2f} ms per frame")
+    if renders:
+        rs = sorted(renders)
+        print(f"OpenLayers frame render during the drag: mean {sum(rs) / len(rs):.2f} ms, "
+              f"p95 {rs[int(0.95 * (len(rs) - 1))]:.2f} ms, max {rs[-1]:.2f} ms "
+              f"({len(rs)} renders)")
     print(f"ratios drag/idle: mean {drag['mean'] / idle['mean']:.2f}, "
           f"p95 {drag['p95'] / idle['p95']:.2f}, fps {drag['fps'] / idle['fps']:.2f}")
     ok = drag["fps"] >= 59.0
