@@ -16,9 +16,9 @@ from tests.conftest import free_port, make_project, running_server
 NGINX = shutil.which("nginx") or ("/usr/sbin/nginx" if os.path.exists("/usr/sbin/nginx") else None)
 
 
-@pytest.mark.skipif(NGINX is None and not os.environ.get("CI"),
-                    reason="nginx is not installed (make test installs it)")
 def test_nginx_serves_tiles_and_proxies_the_api(tmp_path):
+    if NGINX is None:
+        pytest.fail("nginx is not installed: `make test` installs it (apt-get install nginx)")
     root = tmp_path / "site"
     make_project(root).close()
     tdir = root / "tiles" / "base" / "3" / "1"

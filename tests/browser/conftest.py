@@ -77,8 +77,6 @@ def browser(server: str) -> Iterator[Any]:
     """Chromium; depends on the server so that it closes first (no open event streams)."""
     from playwright.sync_api import sync_playwright
 
-    if not Path(CHROMIUM).exists():
-        pytest.skip(f"{CHROMIUM} is not installed")
     with sync_playwright() as p:
         b = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=CHROMIUM_ARGS)
         yield b

@@ -247,7 +247,7 @@ def test_export_bytes(project: Project, corrected, fmt: str, tmp_path: Path) -> 
 def test_ogrinfo_reads_kml_and_gpkg(project: Project, corrected, tmp_path: Path) -> None:
     ogrinfo = shutil.which("ogrinfo")
     if ogrinfo is None:
-        pytest.skip("ogrinfo (Debian gdal-bin) is not installed")
+        pytest.fail("ogrinfo (Debian gdal-bin) is not installed: `make test` installs it")
     pos, anchors = corrected
     kml = export_traverse(project, tmp_path / "t.kml", "kml", positions=pos, anchors=anchors)
     gpkg = export_traverse(project, tmp_path / "t.gpkg", "gpkg", positions=pos, anchors=anchors)
