@@ -81,6 +81,21 @@ def stats(frames: list[float]) -> dict[str, float]:
             "max": d[-1], "fps": 1000.0 / mean}
 
 
+def print_trace_summary(path: Path, top: int = 12) -> None:
+    """The trace events that took the most time in total (open the file in Perfetto)."""
+    ev = json.loads(path.read_text())
+    ev = ev["traceEvents"] if isinstance(ev, dict) else ev
+    total: dict[str, float] = {}
+    count: dict[str, int] = {}
+    for e in ev:
+        if e.get("ph") == "X" and "dur" in e:
+            total[e["name"]] = total.get(e["name"], 0.0) + e["dur"] / 1000
+            count[e["name"]] = count.get(e["name"], 0) + 1
+    print(f"trace {path}: top events by total time (all threads)")
+    for name, t in sorted(total.items(), key=lambda kv: -kv[1])[:top]:
+        print(f"  {t:9.1f} ms {count[name]:6d} x  {name}")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--data", type=Path, default=REPO / "benchmarks" / "out" / "long")
@@ -90,6 +105,8 @@ def main() -> int:
                     help="page: one pointermove per animation frame dispatched inside the page "
                          "(a mouse on a 60 Hz display); playwright: page.mouse.move over CDP "
                          "(each move a round trip, so it also measures the test harness)")
+    ap.add_argument("--trace", type=Path, default=None,
+                    help="write a Chromium trace of the drag here and print where time went")
     a = ap.parse_args()
     if not (a.data / "rovermap.sqlite").exists():
         print(f"building the --long demo site in {a.data} (a few minutes) ...", flush=True)
@@ -134,6 +151,10 @@ def main() -> int:
             page.mouse.move(cx, cy)
             page.mouse.down()
             page.mouse.move(cx + 2, cy)
+            if a.trace:
+                browser.start_tracing(page=page, path=str(a.trace),
+                                      categories=['devtools.timeline', 'blink', 'cc', 'viz',
+                                                  'toplevel'])
             page.evaluate(RECORDER)
             t0 = time.monotonic()
             moves = 0
@@ -158,6 +179,8 @@ def main() -> int:
                     page.mouse.move(cx + 60 * math.sin(ang), cy - 60 + 60 * math.cos(ang))
                     moves += 1
             drag_frames, bends, renders = page.evaluate(STOP)
+            if a.trace:
+                browser.stop_tracing()
             page.mouse.up()
             page.wait_for_function(f"() => window.rovermap.sync.version > {info['version']}",
                                    timeout=30000)
@@ -191,6 +214,8 @@ def main() -> int:
               f"({len(rs)} renders)")
     print(f"ratios drag/idle: mean {drag['mean'] / idle['mean']:.2f}, "
           f"p95 {drag['p95'] / idle['p95']:.2f}, fps {drag['fps'] / idle['fps']:.2f}")
+    if a.trace:
+        print_trace_summary(a.trace)
     ok = drag["fps"] >= 59.0
     print(json.dumps({"idle": idle, "drag": drag, "bend_mean_ms": bend_mean,
                       "target_fps": 60, "meets_target": ok}))
