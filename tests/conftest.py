@@ -25,8 +25,12 @@ SHARED = Path(os.environ.get("ROVERMAP_SHARED")
 REALDATA = SHARED / "realdata"
 
 
-def realdata(rel: str) -> Path:
-    """A file of ../shared/realdata, or skip the test with a clear reason."""
+def realdata(rel: str | Path) -> Path:
+    """A file of ../shared/realdata (relative, or a path inside it), or skip the test.
+
+    The one place that decides: real data is the only thing a test may skip for, because a
+    clone outside the workspace has no ../shared (shared/README.md).
+    """
     p = REALDATA / rel
     if not p.exists():
         pytest.skip(f"real data {p} is not here (a clone outside the workspace has no ../shared)")

@@ -17,7 +17,7 @@ from rovermap.fabric import (
     stretch,
     translate_only,
 )
-from tests.conftest import REALDATA
+from tests.conftest import REALDATA, realdata
 
 VECTORS = Path(__file__).parent / "data" / "fabric_vectors.json"
 SPIRIT = (REALDATA / "traverse"
@@ -116,8 +116,7 @@ def test_translate_only() -> None:
 
 @pytest.fixture(scope="module")
 def spirit() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    if not SPIRIT.exists():
-        pytest.skip(f"real data absent: {SPIRIT}")
+    realdata(SPIRIT)
     from rovermap.traverse import read_traverse_with_site
 
     trav, _ = read_traverse_with_site(SPIRIT, site=None)

@@ -18,7 +18,7 @@ from rovermap.export import export_traverse
 from rovermap.models import Traverse
 from rovermap.places import read_location_meta, read_places
 from rovermap.project import Project
-from tests.conftest import REALDATA
+from tests.conftest import REALDATA, realdata
 
 REAL = REALDATA / "orbital/msl_gale_mmgis_test_mission"
 CHEMCAM = REAL / "Layers/ChemCam/chemcam.json"
@@ -116,8 +116,7 @@ def test_csv_site_metres_lonlat_and_projected(site: SiteFrame, tmp_path: Path) -
 
 
 def test_real_chemcam_targets(site: SiteFrame, tmp_path: Path) -> None:
-    if not CHEMCAM.exists():
-        pytest.skip(f"real data not present: {CHEMCAM}")
+    realdata(CHEMCAM)
     got = read_places(CHEMCAM, site, kind="target")
     assert [p.name for p in got] == ["Sorrel_Springs", "Buckskin", "Hewolf"]
     assert {p.kind for p in got} == {"target"}

@@ -24,6 +24,7 @@ from rovermap.pyramid import (
     remove_layer,
 )
 from rovermap.raster import apply_affine
+from tests.conftest import realdata
 
 _spec = importlib.util.spec_from_file_location(
     "pyramid_rasters", Path(__file__).parent / "data" / "pyramid_rasters.py")
@@ -221,8 +222,7 @@ def test_other_crs_is_reprojected_into_the_site(tmp_path: Path) -> None:
 
 # -- DEMs --------------------------------------------------------------------------------------
 def test_real_gale_dem_hillshade(tmp_path: Path) -> None:
-    if not R.REAL_DEM.exists():
-        pytest.skip(f"real data absent: {R.REAL_DEM}")
+    realdata(R.REAL_DEM)
     keep = tmp_path / "imports" / "gale.tif"
     info = build_pyramid(R.REAL_DEM, tmp_path / "dem", kind="dem", dem_copy=keep,
                          dem_ref="imports/gale.tif", fmt="png", progress=False)

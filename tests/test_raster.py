@@ -23,6 +23,7 @@ from rovermap.raster import (
     sample_point,
     stretch_to_uint8,
 )
+from tests.conftest import realdata
 
 _spec = importlib.util.spec_from_file_location(
     "pyramid_rasters", Path(__file__).parent / "data" / "pyramid_rasters.py")
@@ -149,8 +150,7 @@ def test_query_layers_image_and_dem(tmp_path: Path) -> None:
 
 
 def test_query_real_gale_dem(tmp_path: Path) -> None:
-    if not R.REAL_DEM.exists():
-        pytest.skip(f"real data absent: {R.REAL_DEM}")
+    realdata(R.REAL_DEM)
     dem = tmp_path / "missionDEM.tif"
     shutil.copy(R.REAL_DEM, dem)
     proj = Project(tmp_path / "data")

@@ -58,14 +58,15 @@ def cell_of(dx: float, dy: float, shape: tuple[int, int],
     return None
 
 
-def query_height(project: Any, positions: np.ndarray, x: float, y: float
-                 ) -> dict[str, Any] | None:
+def query_height(project: Any, positions: np.ndarray, x: float, y: float,
+                 z: np.ndarray | None = None) -> dict[str, Any] | None:
     """``{point, height, elevation}`` of the top-most Navcam DEM with data at (x, y), or None.
 
     ``height`` is metres above the rover's origin; ``elevation`` adds the location's
-    reported z when the traverse has one.
+    reported z when the traverse has one (``z``: the traverse's z column; read from the
+    project when not given).
     """
-    trav_z = None
+    trav_z = z
     for m in sorted(project.mosaics(), key=lambda m: -m["draw_order"]):
         p = int(m["point"])
         if p >= len(positions):

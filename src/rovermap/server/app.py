@@ -190,8 +190,8 @@ def query(request: Request) -> JSONResponse:
     from ..raster import query_layers
 
     out.update(query_layers(p, x, y))
-    pos, _, _, _ = st.path()
-    out["navcam"] = query_height(p, pos, x, y)
+    pos, _, trav, _ = st.path()
+    out["navcam"] = query_height(p, pos, x, y, None if trav is None else trav.z)
     return JSONResponse(out)
 
 

@@ -37,7 +37,7 @@ from ..body import MARS, SiteFrame, equirectangular_crs
 from ..errors import InputError
 from ..models import Traverse
 from ..types import FloatArray
-from .tables import Table, _check_finite, _crs, norm
+from .tables import Table, _check_finite, _crs, check_table, norm
 
 REQUIRED = ("site", "drive", "rawx", "rawy", "correctedx", "correctedy")
 
@@ -119,10 +119,7 @@ def build_mer(
 ) -> tuple[Traverse, SiteFrame]:
     """Interpret an Analyst's Notebook traverse table (see the module docstring)."""
     path = t.path
-    if len(t) == 0:
-        raise InputError(f"{path}: no traverse points")
-    if convention not in ("enu", "mer"):
-        raise InputError(f"unknown frame convention {convention!r} (use 'enu' or 'mer')")
+    check_table(t, convention)
     c = {name: _col(t, name) for name in
          (*REQUIRED, "rawz", "startsol", "endsol", "lon", "lat", "sol")}
     site_no = t.numbers(c["site"]).astype(np.int64)  # type: ignore[arg-type]

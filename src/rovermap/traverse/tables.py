@@ -213,15 +213,20 @@ def new_site(lon: float, lat: float, path: Path, **kw: Any) -> SiteFrame:
     return SiteFrame.from_reference(lat=lat, lon=lon, **kw)
 
 
+def check_table(t: Table, convention: str) -> None:
+    """Refuse an empty table or an unknown frame convention, naming the file."""
+    if len(t) == 0:
+        raise InputError(f"{t.path}: no traverse points")
+    if convention not in ("enu", "mer"):
+        raise InputError(f"unknown frame convention {convention!r} (use 'enu' or 'mer')")
+
+
 def build_traverse(
     t: Table, *, site: SiteFrame | None, crs: str | None, convention: str
 ) -> tuple[Traverse, SiteFrame]:
     """Interpret a generic table or vector layer; see :func:`rovermap.traverse.read_traverse`."""
     path = t.path
-    if len(t) == 0:
-        raise InputError(f"{path}: no traverse points")
-    if convention not in ("enu", "mer"):
-        raise InputError(f"unknown frame convention {convention!r} (use 'enu' or 'mer')")
+    check_table(t, convention)
     user_crs = _crs(crs, path)
     body_crs = (site.body if site else MARS).crs
     used: set[str] = set()
