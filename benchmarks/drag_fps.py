@@ -29,6 +29,8 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 CHROMIUM = "/usr/bin/chromium"
+# more trace categories (e.g. 'disabled-by-default-skia' to see canvas raster calls)
+EXTRA_CATEGORIES: list[str] = []
 ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
         "--disable-component-update", "--disable-sync", "--no-first-run"]
 
@@ -47,6 +49,18 @@ RECORDER = """() => {
       window.__bend.push(performance.now() - t0); };
     rb.__timed = true;
   }
+  // time the redraw bookkeeping (TraverseView.refresh) within the re-bend
+  const tv = window.rovermap.traverse;
+  window.__refresh = [];
+  if (!tv.__timed) {
+    const orig = tv.refresh.bind(tv);
+    tv.refresh = (lo, hi) => { const t0 = performance.now(); orig(lo, hi);
+      window.__refresh.push(performance.now() - t0); };
+    tv.__timed = true;
+  }
+  // basemap frames kept (canvas untouched) and drawn, web/src/still.js
+  const bm = window.rovermap.basemaps;
+  window.__still = [bm.kept, bm.drawn];
   // time OpenLayers' frame rendering (all layers)
   const map = window.rovermap.map;
   window.__render = [];
@@ -57,8 +71,9 @@ RECORDER = """() => {
     map.__timed = true;
   }
 }"""
-STOP = ("() => { window.__rec = false; "
-        "return [window.__frames, window.__bend, window.__render]; }")
+STOP = ("() => { window.__rec = false; const bm = window.rovermap.basemaps; "
+        "return [window.__frames, window.__bend, window.__render, window.__refresh, "
+        "[bm.kept - window.__still[0], bm.drawn - window.__still[1]]]; }")
 
 
 def rovermap() -> list[str]:
@@ -94,6 +109,21 @@ def print_trace_summary(path: Path, top: int = 12) -> None:
     print(f"trace {path}: top events by total time (all threads)")
     for name, t in sorted(total.items(), key=lambda kv: -kv[1])[:top]:
         print(f"  {t:9.1f} ms {count[name]:6d} x  {name}")
+    # The renderer main thread's own CPU time (thread time, "tdur": what other processes on
+    # a loaded machine do not inflate) per frame, by phase.
+    frames = [e for e in ev if e.get("ph") == "X" and e["name"] == "ProxyMain::BeginMainFrame"]
+    if frames:
+        main = (frames[0]["pid"], frames[0]["tid"])
+        phases = {"BeginMainFrame (all)": "ProxyMain::BeginMainFrame",
+                  "  rAF callbacks (re-bend + OpenLayers)": "FireAnimationFrame",
+                  "  canvas raster + upload (DoUpdateLayers)": "LayerTreeHost::DoUpdateLayers",
+                  "  paint": "Paint",
+                  "input events": "EventDispatch"}
+        print(f"renderer main thread CPU per frame ({len(frames)} frames; thread time):")
+        for label, name in phases.items():
+            t = sum(e.get("tdur", e["dur"]) for e in ev if e.get("ph") == "X"
+                    and e["name"] == name and (e["pid"], e["tid"]) == main) / 1000
+            print(f"  {label:<44} {t / len(frames):6.2f} ms")
 
 
 def main() -> int:
@@ -107,6 +137,9 @@ def main() -> int:
                          "(each move a round trip, so it also measures the test harness)")
     ap.add_argument("--trace", type=Path, default=None,
                     help="write a Chromium trace of the drag here and print where time went")
+    ap.add_argument("--before", default="",
+                    help="JavaScript run in the page before the drag (experiments, e.g. "
+                         "\"rovermap.traverse.lineLayer.setVisible(false)\")")
     a = ap.parse_args()
     if not (a.data / "rovermap.sqlite").exists():
         print(f"building the --long demo site in {a.data} (a few minutes) ...", flush=True)
@@ -140,13 +173,15 @@ def main() -> int:
               return {n: d.n, idx, anchors: d.anchors.size, version: rm.sync.version};
             }""", a.percent)
             page.wait_for_function("() => !window.rovermap.loading.busy", timeout=60000)
+            if a.before:
+                page.evaluate(f"() => {{ {a.before}; }}")
             page.wait_for_timeout(500)
             box = page.locator("#map").bounding_box()
             cx, cy = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
             # reference: the idle page
             page.evaluate(RECORDER)
             page.wait_for_timeout(int(a.seconds * 1000))
-            idle_frames, _, _ = page.evaluate(STOP)
+            idle_frames, *_ = page.evaluate(STOP)
             # the drag: round and round a 60 px circle
             page.mouse.move(cx, cy)
             page.mouse.down()
@@ -154,7 +189,7 @@ def main() -> int:
             if a.trace:
                 browser.start_tracing(page=page, path=str(a.trace),
                                       categories=['devtools.timeline', 'blink', 'cc', 'viz',
-                                                  'toplevel'])
+                                                  'toplevel', *EXTRA_CATEGORIES])
             page.evaluate(RECORDER)
             t0 = time.monotonic()
             moves = 0
@@ -178,7 +213,7 @@ def main() -> int:
                     ang = moves * 0.15
                     page.mouse.move(cx + 60 * math.sin(ang), cy - 60 + 60 * math.cos(ang))
                     moves += 1
-            drag_frames, bends, renders = page.evaluate(STOP)
+            drag_frames, bends, renders, refreshes, still = page.evaluate(STOP)
             if a.trace:
                 browser.stop_tracing()
             page.mouse.up()
@@ -207,6 +242,11 @@ def main() -> int:
               f"{s['fps']:7.1f}")
     print(f"re-bend (fabric.restretchAround + refresh): mean {bend_mean:.2f} ms, "
           f"max {bend_max:.2f} ms per frame")
+    if refreshes:
+        print(f"  of which TraverseView.refresh (diamond pieces, listeners): mean "
+              f"{sum(refreshes) / len(refreshes):.2f} ms")
+    print(f"basemap canvas during the drag: kept {still[0]} frames, redrawn {still[1]} "
+          f"(web/src/still.js)")
     if renders:
         rs = sorted(renders)
         print(f"OpenLayers frame render during the drag: mean {sum(rs) / len(rs):.2f} ms, "

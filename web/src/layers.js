@@ -4,10 +4,14 @@
  * and the layer list: visibility, opacity and order, persisted with `PATCH /api/layers/{id}`.
  */
 import TileLayer from 'ol/layer/Tile.js';
+import { StillTileLayer } from './still.js';
 import XYZ from 'ol/source/XYZ.js';
 import TileGrid from 'ol/tilegrid/TileGrid.js';
 import { gridOptions } from './tilegrid.js';
 import * as api from './api/client.js';
+
+/** Class name of the basemap layers' canvas container (shared by them alone). */
+export const BASEMAP_CLASS = 'rm-basemap';
 
 /**
  * A tile source for a pyramid.
@@ -49,10 +53,16 @@ export function crispWhenMagnified(layer, fullResolution) {
  * Build the tile layer of one `/api/layers` entry.
  * @param {any} entry  `{id, name, kind, position, visible, opacity, info, tile_url}`.
  * @param {import('ol/proj/Projection.js').default} projection
+ * @param {import('./still.js').StillGroup} group  The basemap layers' shared canvas, kept
+ *   as it is on frames where none of them changed (a traverse drag).
  * @returns {TileLayer<XYZ>}
  */
-export function tileLayer(entry, projection) {
-  const layer = new TileLayer({
+export function tileLayer(entry, projection, group) {
+  const layer = new StillTileLayer({
+    group,
+    // a class of their own: no other layer may draw into the basemaps' canvas, which
+    // StillGroup leaves untouched on frames where the basemaps did not change
+    className: BASEMAP_CLASS,
     source: pyramidSource(entry.info, entry.tile_url, projection),
     visible: entry.visible,
     opacity: entry.opacity,

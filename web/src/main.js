@@ -13,6 +13,7 @@ import { overviewMap } from './overview.js';
 import { ZoomReadout } from './zoomreadout.js';
 import { placesLayer } from './places.js';
 import { TraverseView } from './traverse.js';
+import { StillGroup } from './still.js';
 import { DetailsPanel } from './details.js';
 import { Toolbar } from './tools/toolbar.js';
 import { QueryTool } from './tools/query.js';
@@ -69,8 +70,9 @@ export async function start() {
   const { map, view, projection } = createMap({ target: $('#map'), extent, fullResolution });
   /** @type {Map<string, import('ol/layer/Tile.js').default<any>>} */
   const byId = new Map();
+  const basemaps = new StillGroup();
   for (const e of entries) {
-    const layer = tileLayer(e, projection);
+    const layer = tileLayer(e, projection, basemaps);
     byId.set(e.id, layer);
     loading.watch(/** @type {any} */ (layer.getSource()));
     map.addLayer(layer);
@@ -250,7 +252,7 @@ export async function start() {
 
   const handle = {
     map, view, projection, frame, fullResolution, extent, site, byId, layerList, readout,
-    traverse: tview, sync, rebender, nudges, toolbar, details, messages, loading,
+    traverse: tview, basemaps, sync, rebender, nudges, toolbar, details, messages, loading,
     get mosaics() {
       return mosaics;
     },

@@ -2,17 +2,17 @@
  * @module traverse
  * The rover traverse on the map (paper II): the corrected path as a white line, a diamond at
  * each location with three or more Navcam stereo pairs (shown from 5 % zoom), and the selected
- * location.  The path's flat coordinates (one Float64Array, drawn as pieces that view it) are
- * shared with drag.js, which bends them in place.
+ * location.  The path's flat coordinates (one Float64Array, drawn by pathlayer.js straight
+ * from the buffer) are shared with drag.js, which bends them in place.
  */
 import Feature from 'ol/Feature.js';
-import LineString from 'ol/geom/LineString.js';
 import MultiPoint from 'ol/geom/MultiPoint.js';
 import Point from 'ol/geom/Point.js';
 import VectorLayer from 'ol/layer/Vector.js';
 import VectorSource from 'ol/source/Vector.js';
 import { Style, Stroke, Fill, RegularShape } from 'ol/style.js';
 import { nearest } from './geometry.js';
+import { PathLayer } from './pathlayer.js';
 
 /** Locations with at least this many stereo pairs get a diamond (paper II). */
 export const MIN_PAIRS = 3;
@@ -23,11 +23,11 @@ export const TRAVERSE_Z = 2000;
 /** Hit tolerance for clicking a diamond, CSS pixels. */
 export const HIT_PX = 9;
 /**
- * Points per line piece.  The path is drawn as pieces that share the one coordinate buffer
- * (`Float64Array.subarray` views, overlapping by one point), so that the renderer skips pieces
- * outside the view and a drag invalidates only the pieces it bends.
+ * Diamonds per MultiPoint piece.  The pieces share one coordinate buffer (`subarray` views),
+ * so the renderer's spatial index skips the pieces outside the view and a drag invalidates only
+ * the pieces it moves.
  */
-export const PIECE = 256;
+export const DIAMOND_PIECE = 32;
 
 /**
  * @typedef {Object} TraverseData  `GET /api/traverse`, with typed arrays.
@@ -92,29 +92,21 @@ export class TraverseView {
     this.map = map;
     /** @type {TraverseData | null} */
     this.data = null;
-    /** @type {LineString[]} The path's pieces (views of `data.corrected`). */
-    this.pieces = [];
-    // with its spatial index, so that only the pieces in view are drawn
-    this.lineSource = new VectorSource();
-    this.diamondGeom = new MultiPoint([]);
+    // The line: drawn from `data.corrected` directly (pathlayer.js), re-read every frame.
+    this.path = new PathLayer({ zIndex: TRAVERSE_Z,
+      properties: { id: 'traverse', name: 'Traverse' } });
+    this.lineLayer = this.path.layer;
+    this.diamondSource = new VectorSource();
+    /** @type {MultiPoint[]} The diamonds' pieces (views of {@link diamondFlat}). */
+    this.diamondPieces = [];
     this.selectedGeom = new Point([0, 0]);
     /** @type {number} Selected location index or -1. */
     this.selected = -1;
     const common = { updateWhileInteracting: true, updateWhileAnimating: true };
-    this.lineLayer = new VectorLayer({
-      source: this.lineSource,
-      style: [
-        new Style({ stroke: new Stroke({ color: 'rgba(0,0,0,0.55)', width: 4 }) }),
-        new Style({ stroke: new Stroke({ color: '#ffffff', width: 2 }) }),
-      ],
-      zIndex: TRAVERSE_Z,
-      properties: { id: 'traverse', name: 'Traverse' },
-      ...common,
-    });
     // Visible when resolution <= fullResolution * 100 / 5 (zoom >= 5 %); OL hides a layer at
     // resolution >= maxResolution, hence the hair of slack.
     this.diamondLayer = new VectorLayer({
-      source: new VectorSource({ features: [new Feature(this.diamondGeom)] }),
+      source: this.diamondSource,
       style: new Style({ image: diamondShape('#ffffff', 6) }),
       zIndex: TRAVERSE_Z + 1,
       maxResolution: ((fullResolution * 100) / DIAMOND_MIN_PERCENT) * (1 + 1e-9),
@@ -151,17 +143,23 @@ export class TraverseView {
   setData(data) {
     this.data = data;
     const c = data.corrected;
-    this.pieces = [];
-    for (let i = 0; i < Math.max(1, data.n - 1); i += PIECE) {
-      const end = Math.min(data.n, i + PIECE + 1);
-      const g = new LineString([]);
-      g.setFlatCoordinates('XY', /** @type {any} */ (c.subarray(2 * i, 2 * end)));
-      this.pieces.push(g);
+    this.path.setPath(c, data.n);
+    const nd = data.diamonds.length;
+    this.diamondFlat = new Float64Array(2 * nd);
+    this.diamondPieces = [];
+    for (let i = 0; i < nd; i += DIAMOND_PIECE) {
+      const g = new MultiPoint([]);
+      g.setFlatCoordinates('XY', /** @type {any} */ (
+        this.diamondFlat.subarray(2 * i, 2 * Math.min(nd, i + DIAMOND_PIECE))));
+      this.diamondPieces.push(g);
     }
-    this.lineSource.clear(true);
-    this.lineSource.addFeatures(this.pieces.map((g) => new Feature(g)));
-    this.diamondFlat = new Float64Array(2 * data.diamonds.length);
-    this.diamondGeom.setFlatCoordinates('XY', /** @type {any} */ (this.diamondFlat));
+    // fill the coordinates before the features enter the source's spatial index
+    for (let k = 0; k < nd; k++) {
+      this.diamondFlat[2 * k] = c[2 * data.diamonds[k]];
+      this.diamondFlat[2 * k + 1] = c[2 * data.diamonds[k] + 1];
+    }
+    this.diamondSource.clear(true);
+    this.diamondSource.addFeatures(this.diamondPieces.map((g) => new Feature(g)));
     this.refresh(0, data.n);
     if (this.selected >= data.n) {
       this.select(-1);
@@ -191,17 +189,17 @@ export class TraverseView {
         b = m;
       }
     }
-    for (let k = a; k < dia.length && dia[k] < hi; k++) {
+    let k = a;
+    for (; k < dia.length && dia[k] < hi; k++) {
       this.diamondFlat[2 * k] = pts[2 * dia[k]];
       this.diamondFlat[2 * k + 1] = pts[2 * dia[k] + 1];
     }
-    // piece k holds points [k * PIECE, (k + 1) * PIECE]
-    const k0 = Math.max(0, Math.floor((lo - 1) / PIECE));
-    const k1 = Math.min(this.pieces.length - 1, Math.floor(Math.max(0, hi - 1) / PIECE));
-    for (let k = k0; k <= k1; k++) {
-      this.pieces[k].changed();
+    if (k > a) {
+      for (let j = Math.floor(a / DIAMOND_PIECE); j <= Math.floor((k - 1) / DIAMOND_PIECE); j++) {
+        this.diamondPieces[j].changed();
+      }
     }
-    this.diamondGeom.changed();
+    this.path.changed();
     if (this.selected >= lo && this.selected < hi) {
       this.selectedGeom.setCoordinates(this.position(this.selected));
     }
