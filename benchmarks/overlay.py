@@ -1,7 +1,10 @@
 """Dynamic overlay benchmark: coverage culling on vs off over a dense Navcam area (paper III.C).
 
 Generates (or, with ``--project DIR``, reuses the demo's) 300+ Navcam mosaics within a
-200 x 200 m area: each a 30 m disc of valid data with a 1 m hole under the rover, shadow
+200 x 200 m area, laid out as Spirit's Home Plate campaign (``--layout spirit``, default: its
+step and turn distributions, creeping and re-imaging from the same spot; coverage depth ~14;
+``--layout walk``: the earlier uniform 2-12 m walk over the whole area, depth ~2.4): each a
+30 m disc of valid data with a 1 m hole under the rover, shadow
 wedges, rock shadows and sparse returns near the rim, many of them partial sectors, written as
 real RGBA WebP pyramids (docs/api.md) into a real project folder.  It then replays a fixed
 sequence of 1024 x 1024 px views (zooms and pans over the area, a revisit, one bring-to-front,
@@ -22,6 +25,7 @@ and reused while its parameters are unchanged.
     .venv/bin/python benchmarks/overlay.py                  # full sequence
     .venv/bin/python benchmarks/overlay.py --quick          # shorter: ~20 s once generated
     .venv/bin/python benchmarks/overlay.py --holes rocks    # harder: rock shadows, sparse rim
+    .venv/bin/python benchmarks/overlay.py --layout walk    # the uniform walk, for comparison
     .venv/bin/python benchmarks/overlay.py --project DATA   # the demo's `--dense` mosaics
 """
 
@@ -47,6 +51,7 @@ import numpy as np
 from PIL import Image
 from tqdm import tqdm
 
+from rovermap.demo.campaign import campaign_stops, coverage_depth
 from rovermap.models import Traverse
 from rovermap.overlay import (
     DEFAULT_GRID,
@@ -67,8 +72,22 @@ TILE = 256
 
 
 # -- synthetic dense area ----------------------------------------------------------------------
+def layout_xy(layout: str, n: int, rng: np.random.Generator) -> np.ndarray:
+    """``n`` mosaic positions in the area: ``spirit`` (default) a dense campaign following
+    Spirit's Home Plate steps and turns (:func:`rovermap.demo.campaign.campaign_stops`: creeps,
+    re-imaging from the same spot, runs of longer drives), ``walk`` the old uniform walk."""
+    if layout == "walk":
+        return traverse_xy(n, rng)
+    if layout == "spirit":
+        m = 5.0
+        return campaign_stops(n, rng, (m, m, AREA - m, AREA - m),
+                              start=(AREA / 2, AREA / 2))[0]
+    raise ValueError(f"unknown layout {layout!r} (spirit or walk)")
+
+
 def traverse_xy(n: int, rng: np.random.Generator) -> np.ndarray:
-    """A meandering random walk of ``n`` stops (steps of 2-12 m) kept inside the area."""
+    """A meandering random walk of ``n`` stops (steps of 2-12 m) kept inside the area: the
+    ``walk`` layout, for comparison (it spreads over the area: coverage depth ~2.4 at 320)."""
     xy = np.empty((n, 2))
     p = np.array([AREA / 2, AREA / 2])
     heading = rng.uniform(0, 2 * np.pi)
@@ -174,16 +193,19 @@ def _make_one(job: tuple[int, int, float, str, str, str]) -> tuple[int, dict[str
     return point, info
 
 
-def generate(root: Path, n: int, res: float, fmt: str, holes: str, seed: int, workers: int
-             ) -> Project:
-    params = {"n": n, "res": res, "fmt": fmt, "holes": holes, "seed": seed, "v": 5}
+def generate(root: Path, n: int, res: float, fmt: str, holes: str, seed: int, workers: int,
+             layout: str = "spirit") -> Project:
+    params: dict[str, Any] = {"n": n, "res": res, "fmt": fmt, "holes": holes, "seed": seed,
+                              "v": 5}
+    if layout != "walk":                  # the walk keeps its earlier manifest (and cache)
+        params["layout"] = layout
     manifest = root / "bench.json"
     if manifest.exists() and json.loads(manifest.read_text()) == params:
         return Project(root, create=False)
     shutil.rmtree(root, ignore_errors=True)
     proj = Project(root)
     rng = np.random.default_rng(seed)
-    xy = traverse_xy(n, rng)
+    xy = layout_xy(layout, n, rng)
     proj.set_traverse(Traverse.from_xy(xy))
     jobs = [(p, seed * 100_003 + p, res, fmt, holes, str(proj.tiles_dir)) for p in range(n)]
     infos: dict[int, dict[str, Any]] = {}
@@ -308,12 +330,22 @@ def render(proj: Project, view: View, positions: dict[int, tuple[float, float]],
     return res
 
 
-def views_for(quick: bool) -> list[tuple[str, Any]]:
-    """The fixed sequence: ('view', View) steps and ('front'|'drag', point-chooser) actions."""
-    g = DEFAULT_GRID
+def view_centre(positions: dict[int, tuple[float, float]]) -> tuple[float, float]:
+    """Where the sequence looks: the median mosaic position (the dense area; a clustered
+    campaign need not sit in the middle of its box, and a demo project is in site metres)."""
+    p = np.array(list(positions.values()), float).reshape(-1, 2)
+    return float(np.median(p[:, 0])), float(np.median(p[:, 1]))
 
-    def at(z: int, cx: float, cy: float, name: str) -> tuple[str, View]:
-        tx, ty = g.tile_at(z, cx, cy)
+
+def views_for(quick: bool, centre: tuple[float, float] = (AREA / 2, AREA / 2)
+              ) -> list[tuple[str, Any]]:
+    """The fixed sequence around ``centre``: ('view', View) steps and ('front'|'drag',
+    point-chooser) actions."""
+    g = DEFAULT_GRID
+    cx0, cy0 = centre
+
+    def at(z: int, dx: float, dy: float, name: str) -> tuple[str, View]:
+        tx, ty = g.tile_at(z, cx0 - AREA / 2 + dx, cy0 - AREA / 2 + dy)
         return ("view", View(name, z, tx - 2, ty - 2))
 
     c = AREA / 2
@@ -362,6 +394,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--holes", choices=["brief", "rocks"], default="brief",
                     help="brief: centre hole, wedges, sectors; rocks: also rock shadows and "
                     "sparse rim returns")
+    ap.add_argument("--layout", choices=["spirit", "walk"], default="spirit",
+                    help="mosaic positions: spirit (default) creeps and re-images like Spirit "
+                    "at Home Plate; walk: the old uniform 2-12 m walk over the whole area")
     ap.add_argument("--seed", type=int, default=7)
     ap.add_argument("--erosion", type=int, default=3)
     ap.add_argument("--mask-factor", type=int, default=1)
@@ -375,9 +410,11 @@ def main(argv: list[str] | None = None) -> int:
         src = f"project {a.project}"
     else:
         out = a.out / f"{a.holes}-{a.n}-{a.resolution * 100:g}cm-{a.format}"
-        proj = generate(out, a.n, a.resolution, a.format, a.holes, a.seed, a.workers)
-        src = (f"synthetic: {a.n} mosaics, {a.resolution * 100:g} cm, {a.format}, holes "
-               f"{a.holes}, in {out}")
+        if a.layout != "walk":
+            out = out.with_name(f"{out.name}-{a.layout}")
+        proj = generate(out, a.n, a.resolution, a.format, a.holes, a.seed, a.workers, a.layout)
+        src = (f"synthetic: {a.n} mosaics, layout {a.layout}, {a.resolution * 100:g} cm, "
+               f"{a.format}, holes {a.holes}, in {out}")
     t_gen = time.perf_counter() - t0
     proj, scratch = scratch_copy(proj)
     try:
@@ -396,6 +433,10 @@ def run(a: argparse.Namespace, proj: Project, src: str, t_gen: float) -> int:
     positions = {int(r["point"]): (float(trav.xy[r["point"], 0]), float(trav.xy[r["point"], 1]))
                  for r in rows}
     print(f"{src}; {len(rows)} mosaics; ready in {t_gen:.1f} s")
+    pts = np.array(list(positions.values()))
+    print(f"layout          coverage depth {coverage_depth(pts):.1f} (30 m discs: sum of areas / "
+          f"union; Spirit at Home Plate 14.2), {len(np.unique(np.floor(pts), axis=0))} distinct "
+          f"1 m cells (Spirit 137 for 271 stops)")
 
     # Mask files: build the missing ones now (timed), so that view times are steady state.
     t0 = time.perf_counter()
@@ -408,7 +449,10 @@ def run(a: argparse.Namespace, proj: Project, src: str, t_gen: float) -> int:
           f"(loaded/built in {t_masks:.2f} s)")
 
     settings = {"erosion": a.erosion, "mask_factor": a.mask_factor}
-    seq = views_for(a.quick)
+    centre = view_centre(positions)
+    print(f"views           centred on the median mosaic position ({centre[0]:.1f}, "
+          f"{centre[1]:.1f}) m")
+    seq = views_for(a.quick, centre)
     clients = {True: Client(proj.tiles_dir), False: Client(proj.tiles_dir)}
     results: list[tuple[str, dict[bool, ViewResult], bool]] = []
     seen: set[tuple[int, int, int]] = set()
@@ -417,12 +461,12 @@ def run(a: argparse.Namespace, proj: Project, src: str, t_gen: float) -> int:
     ov = overlay_service(proj, **settings)
     for kind, arg in tqdm(seq, desc="views", file=sys.stderr):
         if kind == "front":
-            p = pick_mosaic(proj, positions, (AREA / 2, AREA / 2))
+            p = pick_mosaic(proj, positions, centre)
             proj.set_mosaic_order(p, "front")
             events.append(f"bring-to-front of mosaic {p}")
             continue
         if kind == "drag":
-            p = pick_mosaic(proj, positions, (AREA / 2 + 3, AREA / 2))
+            p = pick_mosaic(proj, positions, (centre[0] + 3, centre[1]))
             x, y = positions[p]
             positions = {**positions, p: (x + 3.0, y - 1.5)}
             before = len(ov.cache)
@@ -548,9 +592,10 @@ def run(a: argparse.Namespace, proj: Project, src: str, t_gen: float) -> int:
           f"tile; browser: would first download masks of {len(touched)} mosaics = "
           f"{mbytes / 1e6:.2f} MB")
 
-    # How the saving grows with density: the same pyramids placed along extra random walks in
-    # the same area (x2, x4), against the exact-visibility bound (erosion 1: every tile that
-    # shows at least one pixel; no renderer of the same picture can fetch fewer).
+    # How the saving grows with density: the same pyramids placed along extra campaigns of the
+    # same layout around the same centre (x2, x4), against the exact-visibility bound
+    # (erosion 1: every tile that shows at least one pixel; no renderer of the same picture
+    # can fetch fewer).
     print("\n== density sweep (plans only; centre views, fetched = distinct tiles) ==")
     print(f"{'mosaics':>8} {'view':>5} {'full':>6} {'exact':>6} {'culled':>6} {'ratio':>6} "
           f"{'bound':>6}")
@@ -559,13 +604,13 @@ def run(a: argparse.Namespace, proj: Project, src: str, t_gen: float) -> int:
     for mult in ((1, 4) if a.quick else (1, 2, 4)):
         placed = list(base)
         for k in range(1, mult):
-            xy = traverse_xy(len(base), rng)
+            xy = layout_xy(a.layout, len(base), rng) - AREA / 2 + np.array(centre)
             placed += [PlacedMosaic(10_000 * k + m.point, m.layer_id, m.info, 10_000 * k + i,
                                     (float(xy[i, 0]), float(xy[i, 1])), m.pyramid_dir)
                        for i, m in enumerate(base)]
         idx = MosaicIndex(placed)
         for z in ((13,) if a.quick else (13, 12)):
-            tx, ty = ov.grid.tile_at(z, AREA / 2, AREA / 2)
+            tx, ty = ov.grid.tile_at(z, *centre)
             counts = []
             for kw in ({"cull": False}, {"erosion": 1}, {"erosion": a.erosion}):
                 got: set[tuple[int, int, int, int]] = set()

@@ -51,7 +51,7 @@ SUN_AZIMUTH = 292.5  # degrees clockwise from north: the sun in the west-north-w
 SUN_ELEVATION = 40.0
 BLOCK = 1024
 MIN_SIZE, MAX_SIZE = 256, 1 << 18
-BUILD_VERSION = 1
+BUILD_VERSION = 2  # 2: the dense campaign laid out like Spirit at Home Plate
 BASEMAP_NAME = "HiRISE (synthetic)"
 DEM_NAME = "DEM (synthetic, 1 m)"
 

@@ -20,6 +20,14 @@ accumulates (a random step per drive plus a gyro drift per metre) and is partly 
 finding at each new site.  The per-drive error ``|D_rep - D_true| / L_rep`` (displacements
 over a drive of reported length ``L_rep``) averages about 0.1.
 
+The dense campaign (``dense``) on the wall of Victoria is laid out like Spirit's at Home Plate
+(:func:`~rovermap.demo.campaign.campaign_stops`: its step and turn distributions, creeping,
+re-imaging from the same spot, runs of longer drives; coverage depth ~14 instead of ~2 for a
+uniform walk): the rover turns in place toward each stop and drives straight to it (0.4-0.8 m
+points; a shorter drive is one point, a stop at the same spot re-images from the same
+position, a point that does not move); stops stay in the 200 x 200 m box, on the wall band
+(0.6-1.3 crater radii from the centre) and out of other craters' keep-out discs.
+
 Numbering is MER's: the rover motion counter (site, drive) is unique per point, the drive
 counter increasing within a site and a new site declared every few drives; one sol per drive
 (sometimes two drives a sol, sometimes sols without a drive).  Navcam locations (3+ stereo
@@ -43,6 +51,7 @@ import numpy as np
 from tqdm import tqdm
 
 from ..types import FloatArray
+from .campaign import MOVE_MIN_M, campaign_stops
 from .terrain import Terrain
 
 LONG_POINTS = 50_000
@@ -180,7 +189,7 @@ class _Leg:
     """A list of goals driven with one drive-length law and mosaic policy."""
 
     goals: list[tuple[float, float]]
-    drive_m: tuple[float, float]  # lognormal median, sigma (or uniform range when dense)
+    drive_m: tuple[float, float]  # lognormal median, sigma (unused when dense: campaign_stops)
     dense: bool = False
     box: tuple[float, float, float, float] | None = None
     crater: int | None = None  # keep-out disabled for this crater (dense campaign)
@@ -212,7 +221,7 @@ def _route(terrain: Terrain, rng: np.random.Generator, long: bool, dense: bool
         legs.append(_Leg([outside("Victoria", math.degrees(ang), 15.0)], (32.0, 0.45)))
         vic_idx = len(terrain.crater_d) - len(terrain.named_craters) + [
             c["name"] for c in terrain.named_craters].index("Victoria")
-        legs.append(_Leg([], (2.0, 9.0), dense=True, box=box, crater=vic_idx))
+        legs.append(_Leg([], (0.0, 0.0), dense=True, box=box, crater=vic_idx))
     if long:
         legs.append(_Leg([], (35.0, 0.4)))
     return legs, box, vic_idx
@@ -225,7 +234,8 @@ def generate_traverse(terrain: Terrain, *, seed: int = 0, long: bool = False,
     Default: ~1.5 km (scaled down on sites smaller than 2048 m) and ~40 Navcam locations;
     ``long``: at least 50,000 points and 800 Navcam locations (the rover winds back and forth
     between random goals); ``dense``: a campaign of 320 Navcam locations, mostly partial
-    mosaics, within a 200 x 200 m box on the wall of the crater Victoria.
+    mosaics, within a 200 x 200 m box on the wall of the crater Victoria, clustered like
+    Spirit's at Home Plate (module docstring).
     """
     rng = np.random.default_rng([int(seed), 2])
     plan = _Planner(terrain)
@@ -279,9 +289,75 @@ def generate_traverse(terrain: Terrain, *, seed: int = 0, long: bool = False,
             return gi >= len(leg.goals)
         return len(tru) >= LONG_POINTS and len(ends) >= LONG_NAVCAM
 
+    def on_wall(x: float, y: float) -> bool:
+        if vic is None:
+            return True
+        c = terrain.craters
+        rho = math.hypot(x - c["x"][vic], y - c["y"][vic]) / (c["diameter"][vic] / 2)
+        return 0.6 < rho < 1.3
+
     for leg in legs:
         plan.disabled = {leg.crater} if leg.crater is not None else set()
         gi = 0
+        if leg.dense and leg.box is not None:
+            # the campaign starts at a free spot on the wall inside the box (a long drive in)
+            stops: list[tuple[float, float]] = []
+            entry: tuple[float, float] | None = random_goal(leg.box)
+            for _ in range(20 * DENSE_NAVCAM):  # bounded: a crowded box ends the leg
+                if n_dense >= DENSE_NAVCAM:
+                    break
+                if not stops:  # the next batch of the campaign, from where the rover is
+                    xy, _ = campaign_stops(
+                        DENSE_NAVCAM + 1, rng, leg.box, start=entry or (tx, ty), heading=theta,
+                        blocked=lambda x, y: plan.blocked(x, y) or not on_wall(x, y))
+                    stops = [(float(a), float(b)) for a, b in xy[0 if entry else 1:]]
+                    entry = None
+                gx, gy = stops.pop(0)
+                d = len(slips)
+                f = rng.uniform(0.3, 1.0) if rng.random() < 0.03 else rng.uniform(0.0, 0.03)
+                e = rng.normal(0.0, 0.045)
+                eps += math.radians(rng.normal(0.0, 2.0))
+                dist = math.hypot(gx - tx, gy - ty)
+                nsteps = 0 if dist < MOVE_MIN_M else max(1, math.ceil(dist / 0.8))
+                if nsteps:
+                    theta = math.atan2(gx - tx, gy - ty)  # turn in place, then straight
+                    c = dist / nsteps
+                for _ in range(nsteps):
+                    heading = math.atan2(gx - tx, gy - ty)
+                    step = c * (1 - f) * (1 + e)
+                    nx = tx + step * math.sin(heading)
+                    ny = ty + step * math.cos(heading)
+                    if plan.blocked(nx, ny):
+                        break
+                    theta = heading
+                    rx += c * math.sin(theta + eps)
+                    ry += c * math.cos(theta + eps)
+                    tx, ty = nx, ny
+                    tru.append((tx, ty))
+                    rep.append((rx, ry))
+                    ths.append(theta)
+                    epss.append(eps)
+                    dix.append(d)
+                if dix[-1] != d:  # re-imaging from the same spot: a point that does not move
+                    tru.append((tx, ty))
+                    rep.append((rx, ry))
+                    ths.append(theta)
+                    epss.append(eps)
+                    dix.append(d)
+                slips.append(f)
+                odos.append(e)
+                ends.append(len(tru) - 1)
+                drives_in_site += 1
+                if drives_in_site >= next_site:
+                    breaks.append(len(tru) - 1)
+                    drives_in_site = 0
+                    next_site = int(rng.integers(3, 7))
+                    eps = math.radians(rng.normal(0.0, 1.5))
+                end_dense.append(_in_box(tx, ty, leg.box))
+                end_dir.append(theta)
+                n_dense += int(end_dense[-1])
+                bar.update(max(nsteps, 1))
+            continue
         goal = leg.goals[0] if leg.goals else random_goal(leg.box)
         budget = 0.0
         stalls, seen = 0, len(tru)
