@@ -243,7 +243,7 @@ def main() -> int:
     print(f"re-bend (fabric.restretchAround + refresh): mean {bend_mean:.2f} ms, "
           f"max {bend_max:.2f} ms per frame")
     if refreshes:
-        print(f"  of which TraverseView.refresh (diamond pieces, listeners): mean "
+        print(f"  of which TraverseView.refresh (redraw request, listeners): mean "
               f"{sum(refreshes) / len(refreshes):.2f} ms")
     print(f"basemap canvas during the drag: kept {still[0]} frames, redrawn {still[1]} "
           f"(web/src/still.js)")

@@ -61,7 +61,7 @@ def test_diamonds_only_from_5_percent(map_page, api):
     for pct, shown in ((4.9, False), (5, True), (50, True)):
         mp.set_view(pos, pct)
         assert mp.js("rm.traverse.diamondsVisible()") is shown, pct
-        assert mp.js("rm.traverse.diamondLayer.isVisible(rm.view)") is shown, pct
+        assert (mp.js("rm.traverse.path.drawnDiamonds") > 0) is shown, pct
         px, py = mp.pixel_of(*pos)
         mp.page.mouse.click(px, py)
         mp.page.wait_for_timeout(400)
@@ -144,6 +144,69 @@ def test_drag_bends_path_like_the_reference_and_undo_redo(map_page, api, new_map
     page.keyboard.press("Control+Z")
     _wait_version(mp, t2["version"] + 2)
     assert _trav(api)["anchors"] == t0["anchors"]
+
+
+def _line_pixels(mp, pts, away_from, min_px=14.0):
+    """Page pixels of path points in the map and at least ``min_px`` from ``away_from``
+    (the selected diamond, drawn in yellow over the line)."""
+    box = mp.map_box()
+    out = []
+    for x, y in pts:
+        px, py = mp.pixel_of(x, y)
+        inside = box["x"] + 8 < px < box["x"] + box["width"] - 8 and \
+            box["y"] + 8 < py < box["y"] + box["height"] - 8
+        if inside and np.hypot(px - away_from[0], py - away_from[1]) >= min_px:
+            out.append((px, py))
+    return out
+
+
+def _white_share(mp, pixels):
+    """Share of ``pixels`` where the screenshot shows the white line (within 1 px)."""
+    from io import BytesIO
+
+    from PIL import Image
+
+    img = np.asarray(Image.open(BytesIO(mp.page.screenshot())).convert("RGB")).astype(int)
+    hits = 0
+    for px, py in pixels:
+        x, y = round(px), round(py)
+        patch = img[y - 1:y + 2, x - 1:x + 2]
+        hits += bool((patch.min(axis=2) >= 225).any())
+    return hits / max(len(pixels), 1)
+
+
+def test_line_is_drawn_where_the_path_is_during_and_after_a_drag(map_page, api):
+    """The line is drawn where the path is (web/src/pathlayer.js draws it from the buffer the
+    drag bends, thinned to half a pixel): along the re-bent path the screenshot shows the
+    white line, during the drag and after the drop."""
+    mp = map_page
+    t0 = _trav(api)
+    dia = _diamonds(t0)
+    idx = dia[len(dia) // 2]
+    pos = _select(mp, idx, percent=200)
+    px, py = mp.pixel_of(*pos)
+    page = mp.page
+    page.mouse.move(px, py)
+    page.mouse.down()
+    for k in range(1, 16):
+        page.mouse.move(px + 4 * k, py + 3 * k)
+    page.wait_for_timeout(200)  # the last animation frames
+    assert mp.js("rm.rebender.count") > 0
+    live = _corrected(mp)
+    lo, hi = max(0, idx - 40), min(len(live), idx + 40)
+    here = mp.pixel_of(*live[idx])
+    during = _line_pixels(mp, live[lo:hi], here)
+    assert len(during) >= 10
+    share = _white_share(mp, during)
+    assert share >= 0.9, f"line drawn at only {share:.0%} of the re-bent path's points"
+    page.mouse.up()
+    _wait_version(mp, t0["version"] + 1)
+    mp.settle(200)
+    after = _line_pixels(mp, _corrected(mp)[lo:hi], mp.pixel_of(*_corrected(mp)[idx]))
+    share = _white_share(mp, after)
+    assert share >= 0.9, f"after the drop, line at only {share:.0%} of the path's points"
+    mp.page.click("#undo")
+    _wait_version(mp, t0["version"] + 2)
 
 
 def test_arrow_keys_nudge_by_centimetres(map_page, api):

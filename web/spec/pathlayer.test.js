@@ -116,3 +116,24 @@ test('the transform and the pixel ratio map map units to device pixels', () => {
   tracePath(sink, flat, 2, tf, 2, 800, 400, 0, 0);
   assert.deepEqual(sink.runs, [[[400, 200], [480, 200]]]);
 });
+
+test('diamonds are drawn at the listed points in view only, as one path', async () => {
+  const { drawDiamonds, DIAMOND } = await import('../src/pathtrace.js');
+  const calls = [];
+  const ctx = {
+    beginPath() { calls.push(['begin']); },
+    moveTo(x, y) { calls.push(['M', x, y]); },
+    lineTo(x, y) { calls.push(['L', x, y]); },
+    closePath() { calls.push(['Z']); },
+    fill() { calls.push(['fill', this.fillStyle]); },
+    stroke() { calls.push(['stroke', this.strokeStyle]); },
+  };
+  // points 0 (in view), 1 (far outside), 2 (in view); pixel = map coordinate
+  const flat = new Float64Array([10, 10, 5000, 10, 50, 40]);
+  const n = drawDiamonds(/** @type {any} */ (ctx), flat, [0, 1, 2], ID, 1, 100, 100, DIAMOND);
+  assert.equal(n, 2);
+  const r = DIAMOND.radius;
+  assert.deepEqual(calls.filter((c) => c[0] === 'M'), [['M', 10, 10 - r], ['M', 50, 40 - r]]);
+  assert.deepEqual(calls.slice(-2), [['fill', DIAMOND.fill], ['stroke', DIAMOND.stroke]]);
+  assert.equal(drawDiamonds(/** @type {any} */ (ctx), flat, [1], ID, 1, 100, 100, DIAMOND), 0);
+});

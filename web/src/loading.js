@@ -14,6 +14,8 @@ export class LoadingIndicator {
     this.ended = 0;
     /** @type {Set<string>} Other pending jobs ("traverse", ...). */
     this.jobs = new Set();
+    /** @type {string} What the element shows now. */
+    this.shown_ = '';
     this.draw();
   }
 
@@ -56,11 +58,11 @@ export class LoadingIndicator {
     return this.started > this.ended || this.jobs.size > 0;
   }
 
+  /**
+   * Show the state; the DOM is touched only when it changed (this runs on every map frame,
+   * and each DOM write would cost the page a style, layout and paint pass).
+   */
   draw() {
-    this.element.hidden = !this.busy;
-    this.element.dataset.busy = String(this.busy);
-    this.bar.max = Math.max(1, this.started);
-    this.bar.value = this.ended;
     const parts = [];
     if (this.started > this.ended) {
       parts.push(`Loading tiles ${this.ended} / ${this.started}`);
@@ -68,6 +70,17 @@ export class LoadingIndicator {
     for (const j of this.jobs) {
       parts.push(`Loading ${j}`);
     }
-    this.text.textContent = parts.join(' · ');
+    const text = parts.join(' · ');
+    const busy = this.busy;
+    const key = `${busy}|${this.started}|${this.ended}|${text}`;
+    if (key === this.shown_) {
+      return;
+    }
+    this.shown_ = key;
+    this.element.hidden = !busy;
+    this.element.dataset.busy = String(busy);
+    this.bar.max = Math.max(1, this.started);
+    this.bar.value = this.ended;
+    this.text.textContent = text;
   }
 }

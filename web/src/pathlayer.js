@@ -1,183 +1,44 @@
 /**
  * @module pathlayer
- * The traverse line, drawn straight from its coordinate buffer (paper II: "the rover's path as
- * a line"; III.B: it re-bends live while a location is dragged).
+ * The traverse drawn straight from its coordinate buffer (paper II: the rover's path as a
+ * white line, a diamond at each location with 3+ stereo pairs; III.B: it re-bends live while
+ * a location is dragged), on one canvas of its own.
  *
- * An OpenLayers vector layer would re-index and re-build every changed piece of a 50,000-point
- * path on each drag frame and stroke whole pieces far outside the view; this layer instead
- * walks the flat `Float64Array` per stroke (a few tenths of a millisecond), keeps only the
- * segments that can touch the canvas, thins the vertices to half a pixel and strokes the
- * result twice (a dark halo, then the white line).  The drawing rule is the pure
- * {@link tracePath}.  Measured on the `--long` demo at 100 % (benchmarks/drag_fps.py --trace):
- * 2,978 vertices in view drawn as 296; the canvas raster fell from 18 ms to 8 ms a frame.
+ * OpenLayers vector layers would re-index and re-build every changed piece of a 50,000-point
+ * path on each drag frame, stroke whole pieces far outside the view and draw every diamond;
+ * this layer instead walks the flat `Float64Array` per stroke (a few tenths of a millisecond),
+ * keeps only the segments that can touch the canvas, thins the vertices to half a pixel
+ * ({@link tracePath}), strokes the result twice (a dark halo, then the white line), then fills
+ * the diamonds in view as one path.  Measured on the `--long` demo at 100 %
+ * (benchmarks/drag_fps.py --trace): 2,978 vertices in view drawn as 296, the canvas raster
+ * from 18 ms to about 5 ms a frame.  A drawing worker (OffscreenCanvas) was tried as well: on
+ * two cores it was no faster (58-60 fps against 59-60) and made the line lag the map by a
+ * frame, so the line is drawn here.
  */
 import Layer from 'ol/layer/Layer.js';
+import { strokePath, drawDiamonds, DIAMOND, SELECTED } from './pathtrace.js';
 
-/** The line's look: a dark halo under a white line, CSS pixels. */
-export const HALO = Object.freeze({ color: 'rgba(0,0,0,0.55)', width: 4 });
-export const LINE = Object.freeze({ color: '#ffffff', width: 2 });
-/** Simplification tolerance, device pixels (OpenLayers simplifies lines by half a pixel). */
-export const TOLERANCE_PX = 0.5;
+export { tracePath } from './pathtrace.js';
 
-/**
- * @typedef {Object} PathSink  What {@link tracePath} draws into (a `Path2D` or a context).
- * @property {(x: number, y: number) => void} moveTo
- * @property {(x: number, y: number) => void} lineTo
- */
-
-/**
- * Trace the part of a polyline that can be seen on a `w` x `h` pixel canvas, simplified to
- * within `tol` pixels.
- *
- * Point i is mapped to pixels by the affine transform `tf` = [a, b, c, d, e, f]
- * (px = a x + c y + e, py = b x + d y + f, as `ol/transform`) times `pr`.  A segment is kept
- * when its pixel bounding box meets the canvas grown by `margin` on each side; a run of kept
- * segments starts with `moveTo` at its first point and ends with its last point.
- *
- * Within a run the vertices are thinned in one pass with the cone ("sleeve") rule.  From the
- * last emitted vertex A, a point P at distance r_P > tol allows the directions within
- * asin(tol / r_P) of its own: a segment from A in such a direction passes within tol of P.
- * The cone is the intersection of these over the points since A.  A later point Q may end
- * the segment (replace the held vertex) when its direction lies in the cone and no earlier
- * point is farther from A (r_Q >= max r_P, so each P projects inside AQ); else the held
- * vertex is emitted and becomes A.  So every skipped point is within `tol` pixels of a drawn
- * segment (as OpenLayers' Douglas-Peucker at half a pixel, but in one O(n) pass).  Fewer
- * vertices matter: the browser strokes every one (round joins).
- * @param {PathSink} sink
- * @param {Float64Array} flat  Interleaved [x0, y0, x1, y1, ...] map coordinates.
- * @param {number} n           Number of points.
- * @param {ArrayLike<number>} tf  coordinate-to-pixel transform (CSS pixels).
- * @param {number} pr          Device pixel ratio.
- * @param {number} w           Canvas width, device pixels.
- * @param {number} h           Canvas height, device pixels.
- * @param {number} margin      Extra pixels around the canvas (half the widest stroke or more).
- * @param {number} tol         Simplification tolerance, device pixels (0: every vertex).
- * @returns {number} The number of vertices emitted.
- */
-export function tracePath(sink, flat, n, tf, pr, w, h, margin, tol) {
-  const a = tf[0] * pr;
-  const b = tf[1] * pr;
-  const c = tf[2] * pr;
-  const d = tf[3] * pr;
-  const e = tf[4] * pr;
-  const f = tf[5] * pr;
-  const x0 = -margin;
-  const y0 = -margin;
-  const x1 = w + margin;
-  const y1 = h + margin;
-  let emitted = 0;
-  let open = false;   // inside a run
-  let ax = 0;         // last emitted vertex
-  let ay = 0;
-  let lx = 0;         // last point seen in the run, not emitted yet when `held`
-  let ly = 0;
-  let held = false;
-  let cone = false;   // the cone [lo, hi] of allowed directions from A (radians)
-  let lo = 0;
-  let hi = 0;
-  let rmax = 0;
-  let px = 0;
-  let py = 0;
-  // restart the cone at A = (ax, ay) with the point (qx, qy)
-  const start = (/** @type {number} */ qx, /** @type {number} */ qy) => {
-    const r = Math.sqrt((qx - ax) * (qx - ax) + (qy - ay) * (qy - ay));
-    rmax = r;
-    if (r > tol) {
-      const t = Math.atan2(qy - ay, qx - ax);
-      const s = Math.asin(tol / r);
-      lo = t - s;
-      hi = t + s;
-      cone = true;
-    } else {
-      cone = false;
-    }
-  };
-  for (let i = 0; i < n; i++) {
-    const x = flat[2 * i];
-    const y = flat[2 * i + 1];
-    const qx = a * x + c * y + e;
-    const qy = b * x + d * y + f;
-    if (i > 0) {
-      const visible = !((px < x0 && qx < x0) || (px > x1 && qx > x1) ||
-        (py < y0 && qy < y0) || (py > y1 && qy > y1));
-      if (visible) {
-        if (!open) {
-          sink.moveTo(px, py);
-          emitted++;
-          ax = px;
-          ay = py;
-          open = true;
-          start(qx, qy);
-        } else {
-          const dx = qx - ax;
-          const dy = qy - ay;
-          const r = Math.sqrt(dx * dx + dy * dy);
-          // Q may end the segment only if no point since A lies beyond it (r >= rmax) and
-          // its direction is in every cone so far; then its own cone narrows the cone.
-          let keep = r <= tol ? rmax <= tol : r >= rmax;
-          if (keep && r > tol) {
-            const t = Math.atan2(dy, dx);
-            const s = Math.asin(tol / r);
-            if (!cone) {
-              lo = t - s;
-              hi = t + s;
-              cone = true;
-            } else {
-              // t relative to the cone's centre, in (-pi, pi]
-              const mid = (lo + hi) / 2;
-              let u = t - mid;
-              u -= 2 * Math.PI * Math.round(u / (2 * Math.PI));
-              if (u >= lo - mid && u <= hi - mid) {
-                lo = mid + Math.max(lo - mid, u - s);
-                hi = mid + Math.min(hi - mid, u + s);
-              } else {
-                keep = false;
-              }
-            }
-          }
-          if (keep) {
-            rmax = Math.max(rmax, r);
-          } else {
-            sink.lineTo(lx, ly);
-            emitted++;
-            ax = lx;
-            ay = ly;
-            start(qx, qy);
-          }
-        }
-        lx = qx;
-        ly = qy;
-        held = true;
-      } else if (open) {
-        if (held) {
-          sink.lineTo(lx, ly);
-          emitted++;
-          held = false;
-        }
-        open = false;
-      }
-    }
-    px = qx;
-    py = qy;
-  }
-  if (open && held) {
-    sink.lineTo(lx, ly);
-    emitted++;
-  }
-  return emitted;
-}
-
-/** The traverse line as a custom OpenLayers layer with a canvas of its own. */
+/** The traverse line, its diamonds and the selected one: a custom layer with its own canvas. */
 export class PathLayer {
   /**
-   * @param {{zIndex: number, properties?: Object<string, any>}} options
+   * @param {{zIndex: number, properties?: Object<string, any>,
+   *   diamondMaxResolution?: number}} options  Diamonds show at resolutions below
+   *   `diamondMaxResolution`.
    */
-  constructor({ zIndex, properties }) {
+  constructor({ zIndex, properties, diamondMaxResolution = Infinity }) {
     /** @type {Float64Array} The path, interleaved (a view of the traverse data). */
     this.flat = new Float64Array(0);
     this.n = 0;
-    /** Vertices drawn in the last frame (tests, benchmarks). */
+    /** @type {Int32Array} Points drawn as diamonds. */
+    this.diamonds = new Int32Array(0);
+    this.diamondMaxResolution = diamondMaxResolution;
+    /** Selected point (its diamond is drawn larger, in yellow), or -1. */
+    this.selected = -1;
+    /** Vertices (per stroke) and diamonds drawn in the last frame (tests, benchmarks). */
     this.drawnVertices = 0;
+    this.drawnDiamonds = 0;
     this.canvas = document.createElement('canvas');
     Object.assign(this.canvas.style, { position: 'absolute', left: '0', top: '0',
       width: '100%', height: '100%', pointerEvents: 'none' });
@@ -199,15 +60,26 @@ export class PathLayer {
    * {@link changed}).
    * @param {Float64Array} flat
    * @param {number} n
+   * @param {Int32Array} [diamonds]  Points drawn as diamonds.
    */
-  setPath(flat, n) {
+  setPath(flat, n, diamonds = new Int32Array(0)) {
     this.flat = flat;
     this.n = n;
+    this.diamonds = diamonds;
     this.changed();
   }
 
-  /** The path's coordinates changed: draw again on the next frame. */
+  /** The path's coordinates changed in place: draw again on the next frame. */
   changed() {
+    this.layer.changed();
+  }
+
+  /**
+   * Select a point (-1: none).
+   * @param {number} idx
+   */
+  select(idx) {
+    this.selected = idx;
     this.layer.changed();
   }
 
@@ -219,23 +91,18 @@ export class PathLayer {
     const pr = fs.pixelRatio;
     const w = Math.round(fs.size[0] * pr);
     const h = Math.round(fs.size[1] * pr);
+    const tf = fs.coordinateToPixelTransform;
     const canvas = this.canvas;
     if (canvas.width !== w || canvas.height !== h) {
       canvas.width = w;
       canvas.height = h;
     }
     const ctx = /** @type {CanvasRenderingContext2D} */ (canvas.getContext('2d'));
-    ctx.clearRect(0, 0, w, h);
-    ctx.lineJoin = 'round';
-    ctx.lineCap = 'round';
-    const tf = fs.coordinateToPixelTransform;
-    for (const [color, width] of [[HALO.color, HALO.width], [LINE.color, LINE.width]]) {
-      ctx.strokeStyle = /** @type {string} */ (color);
-      ctx.lineWidth = /** @type {number} */ (width) * pr;
-      ctx.beginPath();
-      this.drawnVertices = tracePath(ctx, this.flat, this.n, tf, pr, w, h, HALO.width * pr,
-        TOLERANCE_PX);
-      ctx.stroke();
+    this.drawnVertices = strokePath(ctx, this.flat, this.n, tf, pr, w, h);
+    this.drawnDiamonds = fs.viewState.resolution < this.diamondMaxResolution
+      ? drawDiamonds(ctx, this.flat, this.diamonds, tf, pr, w, h, DIAMOND) : 0;
+    if (this.selected >= 0 && this.selected < this.n) {
+      drawDiamonds(ctx, this.flat, [this.selected], tf, pr, w, h, SELECTED);
     }
     return this.container;
   }

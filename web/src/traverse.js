@@ -5,12 +5,6 @@
  * location.  The path's flat coordinates (one Float64Array, drawn by pathlayer.js straight
  * from the buffer) are shared with drag.js, which bends them in place.
  */
-import Feature from 'ol/Feature.js';
-import MultiPoint from 'ol/geom/MultiPoint.js';
-import Point from 'ol/geom/Point.js';
-import VectorLayer from 'ol/layer/Vector.js';
-import VectorSource from 'ol/source/Vector.js';
-import { Style, Stroke, Fill, RegularShape } from 'ol/style.js';
 import { nearest } from './geometry.js';
 import { PathLayer } from './pathlayer.js';
 
@@ -22,12 +16,6 @@ export const DIAMOND_MIN_PERCENT = 5;
 export const TRAVERSE_Z = 2000;
 /** Hit tolerance for clicking a diamond, CSS pixels. */
 export const HIT_PX = 9;
-/**
- * Diamonds per MultiPoint piece.  The pieces share one coordinate buffer (`subarray` views),
- * so the renderer's spatial index skips the pieces outside the view and a drag invalidates only
- * the pieces it moves.
- */
-export const DIAMOND_PIECE = 32;
 
 /**
  * @typedef {Object} TraverseData  `GET /api/traverse`, with typed arrays.
@@ -73,15 +61,6 @@ export function fromJson(t) {
   };
 }
 
-const diamondShape = (/** @type {string} */ fill, /** @type {number} */ r) =>
-  new RegularShape({
-    points: 4,
-    radius: r,
-    angle: 0,
-    fill: new Fill({ color: fill }),
-    stroke: new Stroke({ color: '#000', width: 1 }),
-  });
-
 /** The traverse layers and their data. */
 export class TraverseView {
   /**
@@ -92,40 +71,17 @@ export class TraverseView {
     this.map = map;
     /** @type {TraverseData | null} */
     this.data = null;
-    // The line: drawn from `data.corrected` directly (pathlayer.js), re-read every frame.
+    // Line, diamonds and the selected diamond: drawn from `data.corrected` directly, re-read
+    // every frame (pathlayer.js).  Diamonds show when resolution < fullResolution * 100 / 5
+    // (zoom >= 5 %), with a hair of slack for the float division.
+    this.diamondMaxResolution = ((fullResolution * 100) / DIAMOND_MIN_PERCENT) * (1 + 1e-9);
     this.path = new PathLayer({ zIndex: TRAVERSE_Z,
-      properties: { id: 'traverse', name: 'Traverse' } });
+      properties: { id: 'traverse', name: 'Traverse' },
+      diamondMaxResolution: this.diamondMaxResolution });
     this.lineLayer = this.path.layer;
-    this.diamondSource = new VectorSource();
-    /** @type {MultiPoint[]} The diamonds' pieces (views of {@link diamondFlat}). */
-    this.diamondPieces = [];
-    this.selectedGeom = new Point([0, 0]);
     /** @type {number} Selected location index or -1. */
     this.selected = -1;
-    const common = { updateWhileInteracting: true, updateWhileAnimating: true };
-    // Visible when resolution <= fullResolution * 100 / 5 (zoom >= 5 %); OL hides a layer at
-    // resolution >= maxResolution, hence the hair of slack.
-    this.diamondLayer = new VectorLayer({
-      source: this.diamondSource,
-      style: new Style({ image: diamondShape('#ffffff', 6) }),
-      zIndex: TRAVERSE_Z + 1,
-      maxResolution: ((fullResolution * 100) / DIAMOND_MIN_PERCENT) * (1 + 1e-9),
-      properties: { id: 'diamonds', name: 'Navcam locations' },
-      ...common,
-    });
-    this.selectedFeature = new Feature(this.selectedGeom);
-    this.selectedLayer = new VectorLayer({
-      source: new VectorSource({ features: [this.selectedFeature] }),
-      style: new Style({ image: diamondShape('#ffeb3b', 9) }),
-      zIndex: TRAVERSE_Z + 2,
-      visible: false,
-      ...common,
-    });
     map.addLayer(this.lineLayer);
-    map.addLayer(this.diamondLayer);
-    map.addLayer(this.selectedLayer);
-    /** @type {Float64Array} Diamond coordinates, flat. */
-    this.diamondFlat = new Float64Array(0);
     /** @type {((lo: number, hi: number) => void)[]} Called after points [lo, hi) moved. */
     this.onRefresh = [];
   }
@@ -133,7 +89,7 @@ export class TraverseView {
   /** True when diamonds are drawn at the current zoom. */
   diamondsVisible() {
     const r = this.map.getView().getResolution();
-    return r !== undefined && r < /** @type {number} */ (this.diamondLayer.getMaxResolution());
+    return r !== undefined && r < this.diamondMaxResolution;
   }
 
   /**
@@ -142,24 +98,7 @@ export class TraverseView {
    */
   setData(data) {
     this.data = data;
-    const c = data.corrected;
-    this.path.setPath(c, data.n);
-    const nd = data.diamonds.length;
-    this.diamondFlat = new Float64Array(2 * nd);
-    this.diamondPieces = [];
-    for (let i = 0; i < nd; i += DIAMOND_PIECE) {
-      const g = new MultiPoint([]);
-      g.setFlatCoordinates('XY', /** @type {any} */ (
-        this.diamondFlat.subarray(2 * i, 2 * Math.min(nd, i + DIAMOND_PIECE))));
-      this.diamondPieces.push(g);
-    }
-    // fill the coordinates before the features enter the source's spatial index
-    for (let k = 0; k < nd; k++) {
-      this.diamondFlat[2 * k] = c[2 * data.diamonds[k]];
-      this.diamondFlat[2 * k + 1] = c[2 * data.diamonds[k] + 1];
-    }
-    this.diamondSource.clear(true);
-    this.diamondSource.addFeatures(this.diamondPieces.map((g) => new Feature(g)));
+    this.path.setPath(data.corrected, data.n, data.diamonds);
     this.refresh(0, data.n);
     if (this.selected >= data.n) {
       this.select(-1);
@@ -176,33 +115,7 @@ export class TraverseView {
     if (!d) {
       return;
     }
-    const pts = d.corrected;
-    const dia = d.diamonds;
-    // first diamond >= lo (binary search), then copy while < hi
-    let a = 0;
-    let b = dia.length;
-    while (a < b) {
-      const m = (a + b) >> 1;
-      if (dia[m] < lo) {
-        a = m + 1;
-      } else {
-        b = m;
-      }
-    }
-    let k = a;
-    for (; k < dia.length && dia[k] < hi; k++) {
-      this.diamondFlat[2 * k] = pts[2 * dia[k]];
-      this.diamondFlat[2 * k + 1] = pts[2 * dia[k] + 1];
-    }
-    if (k > a) {
-      for (let j = Math.floor(a / DIAMOND_PIECE); j <= Math.floor((k - 1) / DIAMOND_PIECE); j++) {
-        this.diamondPieces[j].changed();
-      }
-    }
     this.path.changed();
-    if (this.selected >= lo && this.selected < hi) {
-      this.selectedGeom.setCoordinates(this.position(this.selected));
-    }
     for (const f of this.onRefresh) {
       f(lo, hi);
     }
@@ -239,9 +152,6 @@ export class TraverseView {
    */
   select(idx) {
     this.selected = idx;
-    this.selectedLayer.setVisible(idx >= 0);
-    if (idx >= 0) {
-      this.selectedGeom.setCoordinates(this.position(idx));
-    }
+    this.path.select(idx);
   }
 }
