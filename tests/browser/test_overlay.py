@@ -264,3 +264,57 @@ def test_bring_to_front_changes_what_is_drawn(browser, overlap):
         assert not mp.errors, mp.errors
     finally:
         ctx.close()
+
+
+def test_dragged_mosaic_uncovers_what_it_hid(browser, overlap):
+    """While a location is dragged its mosaic is drawn half transparent on top by the page;
+    the plans are asked for without it (``&without=``), so a mosaic it hid shows through and
+    its tiles are fetched; cancelling the drag restores the first plans."""
+    import httpx
+
+    base, centre = overlap["base"], overlap["centre"]
+    ctx, mp, rec = _open(browser, base)
+    try:
+        mp.set_view(centre, 400)
+        drawn = {d["point"] for d in mp.js("rm.mosaics.drawn")}
+        # a drawn mosaic P hiding tiles of others in a map tile in view (the server says)
+        ours = set(overlap["points"])
+        planned: set[str] = set()
+        pick = None
+        with httpx.Client(base_url=base, timeout=10) as c:
+            plans = {}
+            for z, x, y in _map_tiles_in_view(mp):
+                q = {"z": z, "x": x, "y": y}
+                plans[(z, x, y)] = c.get("/api/overlay", params=q).json()["tiles"]
+                planned |= {t["url"] for t in plans[(z, x, y)]}
+            for (z, x, y), tiles in plans.items():
+                for p in sorted({t["point"] for t in tiles} & ours):
+                    w = c.get("/api/overlay", params={"z": z, "x": x, "y": y, "without": p})
+                    new = {t["url"] for t in w.json()["tiles"]
+                           if t["url"].startswith(f"/tiles/{PREFIX}")} - planned
+                    if new:
+                        pick = (p, new)
+                        break
+                if pick:
+                    break
+        assert pick, "the layout has a mosaic hiding others"
+        p, uncovered = pick
+        assert not uncovered & set(rec["tiles"])
+        # a drag of P 8 m east, as the drag interaction does it (drag.js, main.js)
+        mp.js("""(rm.select(arg), rm.rebender.begin(arg), rm.mosaics.dragging(arg, true),
+                  rm.rebender.moveTo(rm.traverse.position(arg)[0] + 8,
+                                     rm.traverse.position(arg)[1]), true)""", p)
+        mp.page.wait_for_function(
+            "(u) => window.rovermap.mosaics.drawn.some(d => u.includes(d.url))",
+            arg=sorted(uncovered), timeout=10000)
+        mp.settle()
+        assert any(f"without={p}" in q for q in rec["plan_requests"])
+        assert uncovered & set(rec["tiles"]), "the tiles under the dragged mosaic are fetched"
+        assert mp.js("rm.mosaics.layerOf(arg).getOpacity()", p) < 1
+        mp.js("(rm.rebender.cancel(), rm.mosaics.dragging(-1, false), rm.select(-1), true)")
+        mp.settle()
+        assert {d["point"] for d in mp.js("rm.mosaics.drawn")} == drawn
+        assert not uncovered & {d["url"] for d in mp.js("rm.mosaics.drawn")}
+        assert not mp.errors, mp.errors
+    finally:
+        ctx.close()

@@ -110,6 +110,28 @@ def test_overlay_plan_cache_reorder_and_drag(tmp_path: Path, one_tile_mosaic: Ma
     assert overlay_plan(proj, 0, 2, 0, pos2, grid=GRID)["cached"]
 
 
+def test_plan_without_the_dragged_mosaic(tmp_path: Path, one_tile_mosaic: Make) -> None:
+    """While a location is dragged the page draws its mosaic itself (half transparent, on
+    top): the plan asked for "without" it shows what lay under it."""
+    proj, pos = _project(tmp_path, one_tile_mosaic)
+    proj.set_mosaic_order(0, "front")
+    assert [t["point"] for t in overlay_plan(proj, 0, 0, 0, pos, grid=GRID)["tiles"]] == [1, 0]
+    proj.set_mosaic_order(1, "front")                           # the full mosaic 1 on top
+    d = overlay_plan(proj, 0, 0, 0, pos, grid=GRID)
+    assert [t["point"] for t in d["tiles"]] == [1]              # 0 hidden under 1
+    w = overlay_plan(proj, 0, 0, 0, pos, grid=GRID, without=1)  # drag 1: 0 shows
+    assert [t["point"] for t in w["tiles"]] == [0] and w["without"] == 1 and not w["cached"]
+    assert overlay_plan(proj, 0, 0, 0, pos, grid=GRID, without=1)["cached"]
+    # the normal plan is untouched and still cached
+    d2 = overlay_plan(proj, 0, 0, 0, pos, grid=GRID)
+    assert d2["tiles"] == d["tiles"] and d2["cached"]
+    # without a location that has no mosaic: the normal plan
+    assert overlay_plan(proj, 0, 0, 0, pos, grid=GRID, without=99)["tiles"] == d["tiles"]
+    # a moved mosaic makes the "without" plans stale too
+    pos2 = {**pos, 0: (0.0, 100.0)}
+    assert overlay_plan(proj, 0, 0, 0, pos2, grid=GRID, without=1)["tiles"] == []
+
+
 def test_overlay_plan_positions_as_array_and_default(tmp_path: Path, one_tile_mosaic: Make
                                                      ) -> None:
     proj, pos = _project(tmp_path, one_tile_mosaic)

@@ -116,3 +116,36 @@ test('plan cache: a failed request is not retried within its version', async () 
     console.error = orig;
   }
 });
+
+test('plan cache while dragging: the plan without the dragged mosaic, where it drew it',
+  async () => {
+    const calls = [];
+    const plans = {
+      '1/0/0': { tiles: [{ point: 4 }, { point: 7 }] },   // draws 7, the dragged one
+      '1/1/0': { tiles: [{ point: 4 }] },                 // does not: no "without" plan
+      '1/0/0/w7': { tiles: [{ point: 3 }, { point: 4 }] },
+    };
+    const fetchPlan = (z, x, y, signal, without) => {
+      const key = `${z}/${x}/${y}${without >= 0 ? `/w${without}` : ''}`;
+      calls.push(key);
+      return Promise.resolve(plans[key]);
+    };
+    const c = new PlanCache(fetchPlan, () => {});
+    c.setVersion('v1');
+    c.want([[1, 0, 0], [1, 1, 0]]);
+    await new Promise((r) => setTimeout(r, 0));
+    assert.deepEqual(calls, ['1/0/0', '1/1/0']);
+    // dragging 7: asked for where 7 was drawn; the ordinary plan is drawn meanwhile
+    let r = c.want([[1, 0, 0], [1, 1, 0]], 7);
+    assert.deepEqual(calls, ['1/0/0', '1/1/0', '1/0/0/w7']);
+    assert.equal(r.complete, false);
+    assert.deepEqual(r.plans.map((p) => p.tiles.length), [2, 1]);
+    await new Promise((rs) => setTimeout(rs, 0));
+    r = c.want([[1, 0, 0], [1, 1, 0]], 7);
+    assert.equal(r.complete, true);
+    assert.deepEqual(r.plans[0], plans['1/0/0/w7']);
+    assert.equal(calls.length, 3, 'one request per tile and drag');
+    // the drop makes a new version: the "without" plans are gone, never drawn stale
+    c.setVersion('v2');
+    assert.equal([...c.plans.keys()].some((k) => k.includes('/w')), false);
+  });

@@ -11,7 +11,9 @@
  * server's plans list (`GET /api/overlay` for each overlay-grid tile in view, cached per
  * version in a {@link PlanCache}), bottom first; a tile the pipeline skipped is never
  * downloaded.  Drawn directly instead (all their tiles in view at the needed level):
- * - the mosaic being dragged: half transparent, on top, moving live with the location;
+ * - the mosaic being dragged: half transparent, on top, moving live with the location (where
+ *   the plans drew it, the plans without it, `&without=`, are drawn once they arrive, so what
+ *   it hid shows through);
  * - "Show only this mosaic" (details panel): that mosaic alone;
  * - every mosaic when culling is off (`?overlay=off` in the page URL, or
  *   `rovermap.mosaics.setCulling(false)`): the reference rendering.
@@ -160,7 +162,8 @@ export class MosaicOverlay {
     this.renderPending = false;
     /** @type {{point: number, url: string}[]} What the last frame drew, in order (tests). */
     this.drawn = [];
-    this.plans = new PlanCache((z, x, y, signal) => api.getOverlay(z, x, y, signal),
+    this.plans = new PlanCache((z, x, y, signal, without) =>
+      api.getOverlay(z, x, y, signal, without),
       () => {
         this.busy_();
         this.changed();
@@ -360,7 +363,7 @@ export class MosaicOverlay {
         const b = gridTileBounds(grid, z, x, y);
         return boxes.some((e) => e[0] < b[2] && b[0] < e[2] && e[1] < b[3] && b[1] < e[3]);
       });
-      const { plans } = this.plans.want(tiles);
+      const { plans } = this.plans.want(tiles, this.dragged);
       const rank = (/** @type {number} */ p) => this.byPoint.get(p)?.rank ?? -1;
       for (const t of unionPlans(plans, rank)) {
         const m = this.byPoint.get(t.point);

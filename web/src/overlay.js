@@ -183,7 +183,8 @@ export function unionPlans(plans, rank) {
  */
 export class PlanCache {
   /**
-   * @param {(z: number, x: number, y: number, signal: AbortSignal) => Promise<any>} fetchPlan
+   * @param {(z: number, x: number, y: number, signal: AbortSignal, without: number)
+   *   => Promise<any>} fetchPlan  `without` < 0: the ordinary plan
    * @param {() => void} onChange  A plan arrived (redraw).
    */
   constructor(fetchPlan, onChange) {
@@ -219,6 +220,11 @@ export class PlanCache {
       p.ctl.abort();
     }
     this.pending.clear();
+    for (const key of this.plans.keys()) {
+      if (key.includes('/w')) {
+        this.plans.delete(key); // "without" plans are of one drag: never drawn stale
+      }
+    }
     return true;
   }
 
@@ -231,25 +237,45 @@ export class PlanCache {
    * The plans for grid tiles `keys` ([[z, x, y], ...]): the best one known for each (fresh or
    * stale); fetches what is missing or stale and aborts requests for tiles not asked for.
    * @param {number[][]} tiles
+   * @param {number} [without]  A location being dragged (-1: none): where a plan draws its
+   *   mosaic, the plan without it (`GET /api/overlay?...&without=`) is used once it is here.
    * @returns {{plans: any[], complete: boolean}}  complete: every plan is fresh.
    */
-  want(tiles) {
+  want(tiles, without = -1) {
     const wanted = new Set();
     const out = [];
     let complete = true;
-    for (const [z, x, y] of tiles) {
-      const key = `${z}/${x}/${y}`;
+    const ask = (/** @type {string} */ key, /** @type {number[]} */ [z, x, y], w = -1) => {
+      if (!this.pending.has(key) && this.failed.get(key) !== this.version) {
+        this.request_(key, z, x, y, w);
+      }
+    };
+    for (const t of tiles) {
+      const key = `${t[0]}/${t[1]}/${t[2]}`;
       wanted.add(key);
       const have = this.plans.get(key);
-      if (have) {
-        out.push(have.plan);
-      }
       if (!have || have.version !== this.version) {
         complete = false;
-        if (!this.pending.has(key) && this.failed.get(key) !== this.version) {
-          this.request_(key, z, x, y);
-        }
+        ask(key, t);
       }
+      if (!have) {
+        continue;
+      }
+      // The dragged location's mosaic is drawn by the page itself (half transparent, on
+      // top): where the plan draws it, what it hid must show, so ask for the plan without it
+      // and draw the ordinary one until that arrives.
+      if (without >= 0 && have.plan.tiles.some((/** @type {any} */ e) => e.point === without)) {
+        const wkey = `${key}/w${without}`;
+        wanted.add(wkey);
+        const w = this.plans.get(wkey);
+        if (w && w.version === this.version) {
+          out.push(w.plan);
+          continue;
+        }
+        complete = false;
+        ask(wkey, t, without);
+      }
+      out.push(have.plan);
     }
     for (const [key, p] of this.pending) {
       if (!wanted.has(key)) {
@@ -265,14 +291,15 @@ export class PlanCache {
    * @param {number} z
    * @param {number} x
    * @param {number} y
+   * @param {number} without
    */
-  request_(key, z, x, y) {
+  request_(key, z, x, y, without) {
     const ctl = new AbortController();
     const version = this.version;
     const entry = { ctl, version };
     this.pending.set(key, entry);
     this.requests++;
-    this.fetchPlan(z, x, y, ctl.signal).then((plan) => {
+    this.fetchPlan(z, x, y, ctl.signal, without).then((plan) => {
       if (this.pending.get(key) === entry) {
         this.pending.delete(key);
       }

@@ -39,6 +39,8 @@ PlanEntry = tuple[int, int, int, int]
 
 DEFAULT_GRID = MapGrid()
 DEFAULT_EROSION = 3
+WITHOUT_CACHE = 4096
+"""Plans kept for the location being dragged (:meth:`Overlay.plan` ``without``)."""
 
 
 class MaskSource(Protocol):
@@ -184,11 +186,17 @@ class Overlay:
     def signature(self, b: Bounds) -> tuple[Any, ...]:
         return tuple(m.signature for m in self.index.query(b))
 
-    def plan(self, z: int, x: int, y: int, *, stats: PlanStats | None = None
-             ) -> tuple[list[PlanEntry], bool]:
-        """The plan of map tile ``(z, x, y)`` and whether it came from the cache."""
+    def plan(self, z: int, x: int, y: int, *, stats: PlanStats | None = None,
+             without: int | None = None) -> tuple[list[PlanEntry], bool]:
+        """The plan of map tile ``(z, x, y)`` and whether it came from the cache.
+
+        ``without``: plan as if that location had no mosaic (the client draws a mosaic being
+        dragged itself, half transparent on top, so what lay under it must show through).
+        """
         with self._lock:
             b = self.grid.tile_bounds(z, x, y)
+            if without is not None and without in self.index.by_point:
+                return self._plan_without(int(without), z, x, y, b, stats)
             sig = self.signature(b)
             got = self.cache.get((z, x, y), sig)
             if got is not None:
@@ -198,6 +206,27 @@ class Overlay:
                              tile_size=self.grid.tile_size, stats=stats)
             self.cache.put((z, x, y), sig, plan)
             return plan, False
+
+    def _plan_without(self, point: int, z: int, x: int, y: int, b: Bounds,
+                      stats: PlanStats | None) -> tuple[list[PlanEntry], bool]:
+        if self._without is None or self._without[0] != point \
+                or self._without[1] is not self.index:
+            rest = MosaicIndex([m for m in self.index.mosaics if m.point != point])
+            self._without = (point, self.index, rest, {})
+        _, _, rest, plans = self._without
+        sig = tuple(m.signature for m in rest.query(b))
+        got = plans.get((z, x, y))
+        if got is not None and got[0] == sig:
+            return got[1], True
+        plan = plan_tile(rest, self.masks, b, self.grid.resolution(z), z_choice=self.z_choice,
+                         erosion=self.erosion, tile_size=self.grid.tile_size, stats=stats)
+        if len(plans) >= WITHOUT_CACHE:
+            plans.pop(next(iter(plans)))
+        plans[(z, x, y)] = (sig, plan)
+        return plan, False
+
+    # (point, the index it was derived from, the index without it, its plans)
+    _without: tuple[int, MosaicIndex, MosaicIndex, dict[tuple[int, int, int], Any]] | None = None
 
     def sync(self, project: Any, positions: PositionsLike | None) -> None:
         """Bring the state in line with ``project.mosaics()`` placed at ``positions``
@@ -242,12 +271,14 @@ def overlay_service(project: Any, **settings: Any) -> Overlay:
 
 
 def overlay_plan(project: Any, z: int, x: int, y: int,
-                 positions: PositionsLike | None = None, **settings: Any) -> dict[str, Any]:
+                 positions: PositionsLike | None = None, *, without: int | None = None,
+                 **settings: Any) -> dict[str, Any]:
     """``GET /api/overlay?z=&x=&y=``: the mosaic tiles to draw in map tile ``(z, x, y)`` of the
     overlay grid, bottom first.
 
     ``positions``: the locations' current corrected positions (point -> (x, y), or an (n, 2)
-    array indexed by point); default the reported traverse.  ``settings`` go to
+    array indexed by point); default the reported traverse.  ``without``: as if location
+    ``without`` had no mosaic (:meth:`Overlay.plan`).  ``settings`` go to
     :class:`Overlay` (``grid``, ``erosion``, ``z_choice``, ``mask_factor``).
 
     Returns ``{z, x, y, bounds, resolution, grid, version, cached, tiles: [{point, layer, z,
@@ -257,7 +288,7 @@ def overlay_plan(project: Any, z: int, x: int, y: int,
         raise InputError(f"overlay zoom {z} out of range 0..40")
     ov = overlay_service(project, **settings)
     ov.sync(project, positions)
-    plan, cached = ov.plan(int(z), int(x), int(y))
+    plan, cached = ov.plan(int(z), int(x), int(y), without=without)
     tiles = []
     for point, mz, mx, my in plan:
         m = ov.index.by_point[point]
@@ -266,7 +297,7 @@ def overlay_plan(project: Any, z: int, x: int, y: int,
                       "url": f"/tiles/{m.layer_id}/" + path.format(z=mz, x=mx, y=my)})
     return {"z": z, "x": x, "y": y, "bounds": list(ov.grid.tile_bounds(z, x, y)),
             "resolution": ov.grid.resolution(z), "grid": ov.grid.to_dict(),
-            "version": ov.version, "cached": cached, "tiles": tiles}
+            "version": ov.version, "cached": cached, "without": without, "tiles": tiles}
 
 
 __all__ = ["DEFAULT_GRID", "Overlay", "PlanEntry", "PlanStats", "overlay_plan",

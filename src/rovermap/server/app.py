@@ -383,11 +383,13 @@ def overlay(request: Request) -> JSONResponse:
     z = _int(request.query_params.get("z"), "z")
     x = _int(request.query_params.get("x"), "x")
     y = _int(request.query_params.get("y"), "y")
+    w = request.query_params.get("without")
+    without = None if w in (None, "") else _int(w, "without")
     st = _state(request)
     pos, _, _, _ = st.path()
     from ..overlay import overlay_plan
 
-    return JSONResponse(overlay_plan(st.project, z, x, y, pos))
+    return JSONResponse(overlay_plan(st.project, z, x, y, pos, without=without))
 
 
 # -- front end --------------------------------------------------------------------------------

@@ -151,11 +151,13 @@ export const setMosaicOrder = (point, where) =>
  * @param {number} x
  * @param {number} y
  * @param {AbortSignal} [signal]
+ * @param {number} [without]  Plan as if this location had no mosaic (-1: the ordinary plan).
  * @returns {Promise<any>} `{z, x, y, bounds, resolution, grid, version, cached,
  *   tiles: [{point, layer, z, x, y, url}]}`
  */
-export const getOverlay = (z, x, y, signal) =>
-  request('GET', `/api/overlay?z=${z}&x=${x}&y=${y}`, undefined, signal);
+export const getOverlay = (z, x, y, signal, without = -1) =>
+  request('GET', `/api/overlay?z=${z}&x=${x}&y=${y}${without >= 0 ? `&without=${without}` : ''}`,
+    undefined, signal);
 
 /**
  * Full URL of a server path (tile images).
