@@ -28,7 +28,7 @@ import urllib.request
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from drag_fps import ARGS, CHROMIUM, free_port, rovermap, stats
+from drag_fps import ARGS, CHROMIUM, free_port, print_trace_summary, rovermap, stats
 
 FRAMES = """() => {
   window.__frames = []; window.__rec = true;
@@ -81,7 +81,7 @@ LONE = """(points) => { const rm = window.rovermap; let best = points[0], far = 
 
 
 def run_place(page, name: str, centre: list[float], percent: float, seconds: float,
-              box: dict) -> dict:
+              box: dict, trace=None) -> dict:
     page.evaluate("""([c, pct]) => { const rm = window.rovermap;
       rm.view.setCenter(c); rm.view.setResolution(rm.fullResolution * 100 / pct); }""",
                   [centre, percent])
@@ -90,9 +90,14 @@ def run_place(page, name: str, centre: list[float], percent: float, seconds: flo
     cx, cy = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
     out = {}
     for phase, script in (("pan", PAN), ("zoom", ZOOM)):
+        if trace and phase == "pan":
+            trace[0].start_tracing(page=page, path=str(trace[1]), categories=[
+                "devtools.timeline", "blink", "cc", "viz", "toplevel"])
         page.evaluate(FRAMES)
         page.evaluate(script, [cx, cy, seconds * 1000])
         frames, s0, s1 = page.evaluate(STOP)
+        if trace and phase == "pan":
+            trace[0].stop_tracing()
         st = stats(frames)
         d = sorted(b - a for a, b in itertools.pairwise(frames))
         st["over50"] = sum(1 for x in d if x > 50)
@@ -111,6 +116,8 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--data", type=Path, required=True)
     ap.add_argument("--seconds", type=float, default=4.0)
+    ap.add_argument("--trace", type=Path, default=None,
+                    help="write a Chromium trace of the dense area's pan here and summarise it")
     ap.add_argument("--percent", type=float, default=100.0,
                     help="zoom while panning (mosaics show from 50 %%)")
     a = ap.parse_args()
@@ -149,8 +156,9 @@ def main() -> int:
                 "(i) => window.rovermap.traverse.position(i)", lone)))
             n_mosaics = page.evaluate(
                 "() => window.rovermap.mosaics ? window.rovermap.mosaics.byPoint.size : 0")
-            results = [run_place(page, name, c, a.percent, a.seconds, box)
-                       for name, c in places]
+            results = [run_place(page, name, c, a.percent, a.seconds, box,
+                                 (browser, a.trace) if a.trace and k == 0 else None)
+                       for k, (name, c) in enumerate(places)]
             browser.close()
     finally:
         server.terminate()
@@ -173,6 +181,8 @@ def main() -> int:
         for phase in ("pan", "zoom"):
             print(f"ratio dense / lone, {phase}: fps {d[phase]['fps'] / lone_r[phase]['fps']:.2f}"
                   f", p95 {d[phase]['p95'] / lone_r[phase]['p95']:.2f}")
+    if a.trace:
+        print_trace_summary(a.trace)
     print(json.dumps(results))
     return 0
 

@@ -25,7 +25,6 @@
  */
 import Layer from 'ol/layer/Layer.js';
 import TileGrid from 'ol/tilegrid/TileGrid.js';
-import { apply as applyTransform } from 'ol/transform.js';
 import { gridOptions, tileUrl } from './tilegrid.js';
 import * as api from './api/client.js';
 import {
@@ -39,6 +38,8 @@ export const MOSAIC_MIN_PERCENT = 50;
 export const DRAG_OPACITY = 0.5;
 /** z-index of the mosaics: above the tile layers, below the traverse. */
 export const MOSAICS_Z = 1000;
+/** Map-tile composites kept (each at most ~362 x 362 px). */
+const COMPOSITES = 96;
 /** Tile images kept in memory. */
 export const IMAGE_CACHE = 1500;
 /** Coarser loaded levels tried while a tile loads (no downloads). */
@@ -120,6 +121,16 @@ export function cullingFromUrl(search = globalThis.location?.search ?? '') {
  */
 
 /**
+ * @typedef {Object} DrawEntry  One mosaic tile to draw this frame.
+ * @property {MosaicState} m
+ * @property {number} z
+ * @property {number} x
+ * @property {number} y
+ * @property {string} url
+ * @property {boolean} [planned]  From the server's plans (drawn through composites).
+ */
+
+/**
  * @typedef {Object} TileImage
  * @property {HTMLImageElement} img
  * @property {'loading' | 'loaded' | 'error'} state
@@ -152,6 +163,11 @@ export class MosaicOverlay {
     /** @type {string} Key of the mosaic list shown (draw orders, pyramids). */
     this.listKey = '';
     this.maxResolution = ((fullResolution * 100) / MOSAIC_MIN_PERCENT) * (1 + 1e-9);
+    /** @type {Map<string, {key: string, canvas: HTMLCanvasElement}>} Composited map tiles
+     *   (overlay grid "z/x/y"), least recently used first; see drawComposited_. */
+    this.composites = new Map();
+    /** Resolution of the last frame: composites are made only while it holds still. */
+    this.lastResolution = NaN;
     /** @type {Map<string, TileImage>} url -> image, least recently used first. */
     this.images = new Map();
     /** @type {Set<string>} Every tile URL this page asked for (tests, benchmark). */
@@ -319,7 +335,7 @@ export class MosaicOverlay {
    * @param {MosaicState} m
    * @param {number[]} b
    * @param {number} mres
-   * @returns {{m: MosaicState, z: number, x: number, y: number, url: string}[]}
+   * @returns {DrawEntry[]}
    */
   direct_(m, b, mres) {
     const info = m.entry.info;
@@ -332,7 +348,7 @@ export class MosaicOverlay {
   /**
    * What to draw in a frame, bottom first.
    * @param {import('ol/Map.js').FrameState} fs
-   * @returns {{m: MosaicState, z: number, x: number, y: number, url: string}[]}
+   * @returns {DrawEntry[]}
    */
   drawList_(fs) {
     const ext = fs.extent;
@@ -348,7 +364,7 @@ export class MosaicOverlay {
       return e[0] < ext[2] && ext[0] < e[2] && e[1] < ext[3] && ext[1] < e[3];
     };
     const only = this.onlyPoint;
-    /** @type {{m: MosaicState, z: number, x: number, y: number, url: string}[]} */
+    /** @type {DrawEntry[]} */
     let out = [];
     if (only >= 0) {
       const m = this.byPoint.get(only);
@@ -368,7 +384,7 @@ export class MosaicOverlay {
       for (const t of unionPlans(plans, rank)) {
         const m = this.byPoint.get(t.point);
         if (m && t.point !== this.dragged && shown(m)) {
-          out.push({ m, z: t.z, x: t.x, y: t.y, url: t.url });
+          out.push({ m, z: t.z, x: t.x, y: t.y, url: t.url, planned: true });
         }
       }
     } else {
@@ -474,42 +490,21 @@ export class MosaicOverlay {
     const list = this.drawList_(fs);
     const needed = new Set(list.map((t) => t.url));
     const res = fs.viewState.resolution;
-    const tf = fs.coordinateToPixelTransform;
+    const stable = res === this.lastResolution;
+    this.lastResolution = res;
     /** @type {{point: number, url: string}[]} */
     const drawn = [];
+    const planned = list.filter((t) => t.planned);
+    if (planned.length && stable) {
+      this.drawComposited_(ctx, fs, planned, drawn);
+    } else {
+      for (const t of planned) {
+        this.drawEntry_(ctx, fs, t, null, drawn);
+      }
+    }
     for (const t of list) {
-      const info = t.m.entry.info;
-      const [px, py] = t.m.grid.shift;
-      const b = mosaicTileBounds(info, px, py, t.z, t.x, t.y);
-      const p0 = applyTransform(tf, [b[0], b[3]]);
-      const p1 = applyTransform(tf, [b[2], b[1]]);
-      const x0 = Math.round(p0[0] * pr);
-      const y0 = Math.round(p0[1] * pr);
-      const dw = Math.round(p1[0] * pr) - x0;
-      const dh = Math.round(p1[1] * pr) - y0;
-      if (dw <= 0 || dh <= 0) {
-        continue;
-      }
-      ctx.globalAlpha = t.m.layer.getOpacity();
-      const tileRes = info.resolution * 2 ** (info.max_zoom - t.z);
-      ctx.imageSmoothingEnabled = res >= tileRes * 0.999;
-      const im = this.image_(t.url);
-      if (im.state === 'loaded') {
-        ctx.drawImage(im.img, x0, y0, dw, dh);
-        drawn.push({ point: t.m.entry.point, url: t.url });
-        continue;
-      }
-      // while it loads: a coarser level already here, magnified (nothing is downloaded)
-      const ts = info.tile_size;
-      for (let d = 1; d <= FALLBACK_LEVELS && t.z - d >= 0; d++) {
-        const url = tileUrl(t.m.entry.tile_url, t.z - d, t.x >> d, t.y >> d);
-        const parent = this.images.get(url);
-        if (parent && parent.state === 'loaded') {
-          const k = 2 ** d;
-          const sw = ts / k;
-          ctx.drawImage(parent.img, (t.x % k) * sw, (t.y % k) * sw, sw, sw, x0, y0, dw, dh);
-          break;
-        }
+      if (!t.planned) {
+        this.drawEntry_(ctx, fs, t, null, drawn);
       }
     }
     ctx.globalAlpha = 1;
@@ -521,6 +516,167 @@ export class MosaicOverlay {
     // The mosaics get a canvas of their own above the basemap layers' shared canvas; the
     // traverse, places and tool layers above them start a new shared canvas on top.
     return list.length ? this.container : (target ?? null);
+  }
+
+  /**
+   * Device-pixel rectangle [x0, y0, x1, y1] of box `b` in the "world" pixel grid of the
+   * frame's resolution (pixel 0 at the overlay grid's origin): integers that do not change
+   * while the view pans, so a composite drawn once lines up in every later frame.
+   * @param {import('ol/Map.js').FrameState} fs
+   * @param {number[]} b
+   * @returns {number[]}
+   */
+  worldRect_(fs, b) {
+    const k = fs.pixelRatio / fs.viewState.resolution;
+    const o = this.plans.grid.origin;
+    return [Math.round((b[0] - o[0]) * k), Math.round((o[1] - b[3]) * k),
+      Math.round((b[2] - o[0]) * k), Math.round((o[1] - b[1]) * k)];
+  }
+
+  /**
+   * The world pixel (worldRect_) at the map canvas's top-left corner, rounded.
+   * @param {import('ol/Map.js').FrameState} fs
+   * @returns {number[]}
+   */
+  viewOrigin_(fs) {
+    const ext = /** @type {number[]} */ (fs.extent);
+    const k = fs.pixelRatio / fs.viewState.resolution;
+    const o = this.plans.grid.origin;
+    return [Math.round((ext[0] - o[0]) * k), Math.round((o[1] - ext[3]) * k)];
+  }
+
+  /**
+   * Draw one mosaic tile (or, while it loads, a coarser level already here); `ox`, `oy`
+   * shift the device pixels (0, 0: the map canvas).
+   * @param {CanvasRenderingContext2D} ctx
+   * @param {import('ol/Map.js').FrameState} fs
+   * @param {DrawEntry} t
+   * @param {number[] | null} origin  The world pixel (worldRect_) at the target's top-left
+   *   corner; null: the map canvas's (viewOrigin_).
+   * @param {{point: number, url: string}[] | null} drawn  Loaded tiles drawn are added here.
+   * @returns {boolean} The tile itself was drawn (loaded).
+   */
+  drawEntry_(ctx, fs, t, origin, drawn) {
+    const info = t.m.entry.info;
+    const [px, py] = t.m.grid.shift;
+    const b = mosaicTileBounds(info, px, py, t.z, t.x, t.y);
+    // world pixels for every path (map canvas, composites): the same rounding everywhere
+    const r = this.worldRect_(fs, b);
+    const o = origin ?? this.viewOrigin_(fs);
+    const x0 = r[0] - o[0];
+    const y0 = r[1] - o[1];
+    const dw = r[2] - r[0];
+    const dh = r[3] - r[1];
+    if (dw <= 0 || dh <= 0) {
+      return false;
+    }
+    ctx.globalAlpha = t.m.layer.getOpacity();
+    const tileRes = info.resolution * 2 ** (info.max_zoom - t.z);
+    ctx.imageSmoothingEnabled = fs.viewState.resolution >= tileRes * 0.999;
+    const im = this.image_(t.url);
+    if (im.state === 'loaded') {
+      ctx.drawImage(im.img, x0, y0, dw, dh);
+      drawn?.push({ point: t.m.entry.point, url: t.url });
+      return true;
+    }
+    // while it loads: a coarser level already here, magnified (nothing is downloaded)
+    const ts = info.tile_size;
+    for (let d = 1; d <= FALLBACK_LEVELS && t.z - d >= 0; d++) {
+      const url = tileUrl(t.m.entry.tile_url, t.z - d, t.x >> d, t.y >> d);
+      const parent = this.images.get(url);
+      if (parent && parent.state === 'loaded') {
+        const k = 2 ** d;
+        const sw = ts / k;
+        ctx.drawImage(parent.img, (t.x % k) * sw, (t.y % k) * sw, sw, sw, x0, y0, dw, dh);
+        break;
+      }
+    }
+    return false;
+  }
+
+  /**
+   * Draw the planned tiles through per-map-tile composites: for each overlay-grid tile in
+   * view, the planned mosaic tiles meeting it, clipped to it and drawn once into a canvas of
+   * its own at the frame's resolution (kept while the same tiles, places and opacities are
+   * drawn there and all are loaded), then that canvas is blitted.  Panning then costs a few
+   * blits a frame instead of hundreds of mosaic tiles (the browser rasterises every
+   * `drawImage` again on each frame): `benchmarks/pan_fps.py`.
+   * @param {CanvasRenderingContext2D} ctx
+   * @param {import('ol/Map.js').FrameState} fs
+   * @param {DrawEntry[]} planned  In stack order.
+   * @param {{point: number, url: string}[]} drawn
+   */
+  drawComposited_(ctx, fs, planned, drawn) {
+    const ext = /** @type {number[]} */ (fs.extent);
+    const grid = this.plans.grid;
+    const gz = gridZ(grid, fs.viewState.resolution);
+    const [vx, vy] = this.viewOrigin_(fs);
+    const boxes = planned.map((t) => mosaicTileBounds(t.m.entry.info, t.m.grid.shift[0],
+      t.m.grid.shift[1], t.z, t.x, t.y));
+    const seen = new Set();
+    for (const [z, x, y] of gridTilesIn(grid, gz, ext)) {
+      const tb = gridTileBounds(grid, z, x, y);
+      const idx = [];
+      for (let i = 0; i < planned.length; i++) {
+        const b = boxes[i];
+        if (b[0] < tb[2] && tb[0] < b[2] && b[1] < tb[3] && tb[1] < b[3]) {
+          idx.push(i);
+        }
+      }
+      if (!idx.length) {
+        continue;
+      }
+      const r = this.worldRect_(fs, tb);
+      const cw = r[2] - r[0];
+      const ch = r[3] - r[1];
+      const key = `${fs.viewState.resolution}|${fs.pixelRatio}|` + idx.map((i) => {
+        const t = planned[i];
+        return `${t.url}@${t.m.grid.shift[0]},${t.m.grid.shift[1]}*${t.m.layer.getOpacity()}`;
+      }).join(';');
+      const tkey = `${z}/${x}/${y}`;
+      let comp = this.composites.get(tkey);
+      if (!comp || comp.key !== key) {
+        comp = undefined;
+        const loaded = idx.every((i) => this.image_(planned[i].url).state === 'loaded');
+        if (loaded && cw > 0 && ch > 0) {
+          const c = document.createElement('canvas');
+          c.width = cw;
+          c.height = ch;
+          const cctx = /** @type {CanvasRenderingContext2D} */ (c.getContext('2d'));
+          for (const i of idx) {
+            this.drawEntry_(cctx, fs, planned[i], r, null);
+          }
+          comp = { key, canvas: c };
+          this.composites.set(tkey, comp);
+          if (this.composites.size > COMPOSITES) {
+            this.composites.delete(/** @type {string} */ (this.composites.keys().next().value));
+          }
+        }
+      } else {
+        this.composites.delete(tkey); // most recently used last
+        this.composites.set(tkey, comp);
+      }
+      if (comp) {
+        ctx.globalAlpha = 1;
+        ctx.drawImage(comp.canvas, r[0] - vx, r[1] - vy);
+      } else {
+        // not all loaded yet: the tiles directly, clipped to this map tile
+        ctx.save();
+        ctx.beginPath();
+        ctx.rect(r[0] - vx, r[1] - vy, cw, ch);
+        ctx.clip();
+        for (const i of idx) {
+          this.drawEntry_(ctx, fs, planned[i], [vx, vy], null);
+        }
+        ctx.restore();
+      }
+      for (const i of idx) {
+        if (!seen.has(i) && this.image_(planned[i].url).state === 'loaded') {
+          seen.add(i);
+          drawn.push({ point: planned[i].m.entry.point, url: planned[i].url });
+        }
+      }
+    }
   }
 
   /**
