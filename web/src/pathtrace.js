@@ -38,7 +38,9 @@ export const TOLERANCE_PX = 0.5;
  * point is farther from A (r_Q >= max r_P, so each P projects inside AQ); else the held
  * vertex is emitted and becomes A.  So every skipped point is within `tol` pixels of a drawn
  * segment (as OpenLayers' Douglas-Peucker at half a pixel, but in one O(n) pass).  Fewer
- * vertices matter: the browser strokes every one (round joins).
+ * vertices matter: the browser strokes every one (round joins).  The cone is kept as its two
+ * edge vectors and tested with cross products (no trigonometry: at 5 % zoom every one of a
+ * 50,000-point path is in view).
  * @param {PathSink} sink
  * @param {Float64Array} flat  Interleaved [x0, y0, x1, y1, ...] map coordinates.
  * @param {number} n           Number of points.
@@ -68,24 +70,32 @@ export function tracePath(sink, flat, n, tf, pr, w, h, margin, tol) {
   let lx = 0;         // last point seen in the run, not emitted yet when `held`
   let ly = 0;
   let held = false;
-  let cone = false;   // the cone [lo, hi] of allowed directions from A (radians)
-  let lo = 0;
-  let hi = 0;
+  // The cone of allowed directions from A, as its two edge vectors: clockwise edge (rx, ry)
+  // and counter-clockwise edge (kx, ky); a direction u is inside when
+  // cross(r, u) >= 0 and cross(u, k) >= 0 (the cone is always narrower than pi).
+  let cone = false;
+  let rx = 0;
+  let ry = 0;
+  let kx = 0;
+  let ky = 0;
   let rmax = 0;
   let px = 0;
   let py = 0;
   // restart the cone at A = (ax, ay) with the point (qx, qy)
   const start = (/** @type {number} */ qx, /** @type {number} */ qy) => {
-    const r = Math.sqrt((qx - ax) * (qx - ax) + (qy - ay) * (qy - ay));
+    const dx = qx - ax;
+    const dy = qy - ay;
+    const r = Math.sqrt(dx * dx + dy * dy);
     rmax = r;
-    if (r > tol) {
-      const t = Math.atan2(qy - ay, qx - ax);
-      const s = Math.asin(tol / r);
-      lo = t - s;
-      hi = t + s;
-      cone = true;
-    } else {
-      cone = false;
+    cone = r > tol;
+    if (cone) {
+      // the tangents from A to the circle of radius tol about Q: rotate d by -/+ asin(tol/r)
+      const sn = tol / r;
+      const cs = Math.sqrt(1 - sn * sn);
+      rx = (dx * cs + dy * sn) / r;
+      ry = (dy * cs - dx * sn) / r;
+      kx = (dx * cs - dy * sn) / r;
+      ky = (dy * cs + dx * sn) / r;
     }
   };
   for (let i = 0; i < n; i++) {
@@ -112,23 +122,27 @@ export function tracePath(sink, flat, n, tf, pr, w, h, margin, tol) {
           // its direction is in every cone so far; then its own cone narrows the cone.
           let keep = r <= tol ? rmax <= tol : r >= rmax;
           if (keep && r > tol) {
-            const t = Math.atan2(dy, dx);
-            const s = Math.asin(tol / r);
+            const sn = tol / r;
+            const cs = Math.sqrt(1 - sn * sn);
+            const qrx = (dx * cs + dy * sn) / r;   // Q's own cone edges
+            const qry = (dy * cs - dx * sn) / r;
+            const qkx = (dx * cs - dy * sn) / r;
+            const qky = (dy * cs + dx * sn) / r;
             if (!cone) {
-              lo = t - s;
-              hi = t + s;
+              [rx, ry, kx, ky] = [qrx, qry, qkx, qky];
               cone = true;
-            } else {
-              // t relative to the cone's centre, in (-pi, pi]
-              const mid = (lo + hi) / 2;
-              let u = t - mid;
-              u -= 2 * Math.PI * Math.round(u / (2 * Math.PI));
-              if (u >= lo - mid && u <= hi - mid) {
-                lo = mid + Math.max(lo - mid, u - s);
-                hi = mid + Math.min(hi - mid, u + s);
-              } else {
-                keep = false;
+            } else if (rx * dy - ry * dx >= 0 && dx * ky - dy * kx >= 0) {
+              // Q's direction is in the cone: narrow it to Q's cone
+              if (rx * qry - ry * qrx > 0) {
+                rx = qrx;
+                ry = qry;
               }
+              if (qkx * ky - qky * kx > 0) {
+                kx = qkx;
+                ky = qky;
+              }
+            } else {
+              keep = false;
             }
           }
           if (keep) {
@@ -179,13 +193,13 @@ export function strokePath(ctx, flat, n, tf, pr, w, h) {
   ctx.clearRect(0, 0, w, h);
   ctx.lineJoin = 'round';
   ctx.lineCap = 'round';
-  let drawn = 0;
+  // traced once (a Path2D), stroked twice
+  const path = new Path2D();
+  const drawn = tracePath(path, flat, n, tf, pr, w, h, HALO.width * pr, TOLERANCE_PX);
   for (const { color, width } of [HALO, LINE]) {
     ctx.strokeStyle = color;
     ctx.lineWidth = width * pr;
-    ctx.beginPath();
-    drawn = tracePath(ctx, flat, n, tf, pr, w, h, HALO.width * pr, TOLERANCE_PX);
-    ctx.stroke();
+    ctx.stroke(path);
   }
   return drawn;
 }
