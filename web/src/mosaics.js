@@ -163,7 +163,8 @@ export class MosaicOverlay {
     /** @type {string} Key of the mosaic list shown (draw orders, pyramids). */
     this.listKey = '';
     this.maxResolution = ((fullResolution * 100) / MOSAIC_MIN_PERCENT) * (1 + 1e-9);
-    /** @type {Map<string, {key: string, canvas: HTMLCanvasElement}>} Composited map tiles
+    /** @type {Map<string, {ckey: string, res: number, pr: number, canvas: HTMLCanvasElement}>}
+     *   Composited map tiles
      *   (overlay grid "z/x/y"), least recently used first; see drawComposited_. */
     this.composites = new Map();
     /** Resolution of the last frame: composites are made only while it holds still. */
@@ -495,12 +496,8 @@ export class MosaicOverlay {
     /** @type {{point: number, url: string}[]} */
     const drawn = [];
     const planned = list.filter((t) => t.planned);
-    if (planned.length && stable) {
-      this.drawComposited_(ctx, fs, planned, drawn);
-    } else {
-      for (const t of planned) {
-        this.drawEntry_(ctx, fs, t, null, drawn);
-      }
+    if (planned.length) {
+      this.drawComposited_(ctx, fs, planned, drawn, stable);
     }
     for (const t of list) {
       if (!t.planned) {
@@ -605,8 +602,11 @@ export class MosaicOverlay {
    * @param {import('ol/Map.js').FrameState} fs
    * @param {DrawEntry[]} planned  In stack order.
    * @param {{point: number, url: string}[]} drawn
+   * @param {boolean} stable  The resolution is the last frame's: composites may be made.
+   *   While it changes (a zoom animation) a composite of the same tiles made at another
+   *   resolution is drawn scaled, as map libraries draw their tiles during a zoom.
    */
-  drawComposited_(ctx, fs, planned, drawn) {
+  drawComposited_(ctx, fs, planned, drawn, stable) {
     const ext = /** @type {number[]} */ (fs.extent);
     const grid = this.plans.grid;
     const gz = gridZ(grid, fs.viewState.resolution);
@@ -629,16 +629,20 @@ export class MosaicOverlay {
       const r = this.worldRect_(fs, tb);
       const cw = r[2] - r[0];
       const ch = r[3] - r[1];
-      const key = `${fs.viewState.resolution}|${fs.pixelRatio}|` + idx.map((i) => {
+      const res = fs.viewState.resolution;
+      const ckey = idx.map((i) => {
         const t = planned[i];
         return `${t.url}@${t.m.grid.shift[0]},${t.m.grid.shift[1]}*${t.m.layer.getOpacity()}`;
       }).join(';');
       const tkey = `${z}/${x}/${y}`;
       let comp = this.composites.get(tkey);
-      if (!comp || comp.key !== key) {
+      const exact = !!comp && comp.ckey === ckey && comp.res === res &&
+        comp.pr === fs.pixelRatio;
+      const scaled = !!comp && comp.ckey === ckey && !exact && !stable;
+      if (!exact && !scaled) {
         comp = undefined;
         const loaded = idx.every((i) => this.image_(planned[i].url).state === 'loaded');
-        if (loaded && cw > 0 && ch > 0) {
+        if (stable && loaded && cw > 0 && ch > 0) {
           const c = document.createElement('canvas');
           c.width = cw;
           c.height = ch;
@@ -646,19 +650,24 @@ export class MosaicOverlay {
           for (const i of idx) {
             this.drawEntry_(cctx, fs, planned[i], r, null);
           }
-          comp = { key, canvas: c };
+          comp = { ckey, res, pr: fs.pixelRatio, canvas: c };
           this.composites.set(tkey, comp);
           if (this.composites.size > COMPOSITES) {
             this.composites.delete(/** @type {string} */ (this.composites.keys().next().value));
           }
         }
-      } else {
+      } else if (comp) {
         this.composites.delete(tkey); // most recently used last
         this.composites.set(tkey, comp);
       }
       if (comp) {
         ctx.globalAlpha = 1;
-        ctx.drawImage(comp.canvas, r[0] - vx, r[1] - vy);
+        ctx.imageSmoothingEnabled = true;
+        if (comp.res === res) {
+          ctx.drawImage(comp.canvas, r[0] - vx, r[1] - vy);
+        } else {
+          ctx.drawImage(comp.canvas, r[0] - vx, r[1] - vy, cw, ch);
+        }
       } else {
         // not all loaded yet: the tiles directly, clipped to this map tile
         ctx.save();
