@@ -38,6 +38,12 @@ export class Rebender {
     this.idx = idx;
     this.anchors = anchorsFor(d.anchors, d.corrected, idx);
     this.saved = d.corrected.slice();
+    // only the points from the previous anchor to the next one change (to the end of the
+    // path, rigidly, after the last anchor): the traverse layer caches the rest
+    const { anchorIdx, moved } = this.anchors;
+    const lo = moved > 0 ? anchorIdx[moved - 1] : idx;
+    const last = moved + 1 >= anchorIdx.length;
+    this.view.path?.beginLive(lo, last ? idx : anchorIdx[moved + 1], last);
   }
 
   /** True between begin() and end()/cancel(). */
@@ -113,6 +119,7 @@ export class Rebender {
     this.idx = -1;
     this.anchors = null;
     this.saved = null;
+    this.view.path?.endLive();
   }
 }
 

@@ -14,11 +14,20 @@
  * from 18 ms to about 5 ms a frame.  A drawing worker (OffscreenCanvas) was tried as well: on
  * two cores it was no faster (58-60 fps against 59-60) and made the line lag the map by a
  * frame, so the line is drawn here.
+ *
+ * While a location is dragged ({@link PathLayer#beginLive}, from drag.js) only the points
+ * from the previous anchor to the next one change; the rest of the path (and its diamonds) is
+ * drawn once into a cached canvas, and after the last anchor the rigidly moving tail into a
+ * second one that is blitted at the tail's offset.  With one anchor (the benchmark's worst
+ * case: half the path bends, half slides) the drag at 5 % zoom went from 30 to 41 fps.
  */
 import Layer from 'ol/layer/Layer.js';
 import { strokePath, drawDiamonds, DIAMOND, SELECTED } from './pathtrace.js';
 
 export { tracePath } from './pathtrace.js';
+
+/** Pixels the rigid tail's cached canvas extends past the view on each side (CSS px). */
+const TAIL_MARGIN = 400;
 
 /** The traverse line, its diamonds and the selected one: a custom layer with its own canvas. */
 export class PathLayer {
@@ -36,6 +45,8 @@ export class PathLayer {
     this.diamondMaxResolution = diamondMaxResolution;
     /** Selected point (its diamond is drawn larger, in yellow), or -1. */
     this.selected = -1;
+    /** @type {{lo: number, hi: number, tail: boolean, cache: any} | null} A drag's ranges. */
+    this.live = null;
     /** Vertices (per stroke) and diamonds drawn in the last frame (tests, benchmarks). */
     this.drawnVertices = 0;
     this.drawnDiamonds = 0;
@@ -84,6 +95,131 @@ export class PathLayer {
   }
 
   /**
+   * A drag starts: points [lo, hi] will change every frame and, when `tail`, the points after
+   * `hi` move rigidly with point `hi` (it is the last anchor); the rest is drawn once into a
+   * cached canvas and blitted (see render_).  Points outside the changing range must not
+   * move until {@link endLive}.
+   * @param {number} lo
+   * @param {number} hi
+   * @param {boolean} tail
+   */
+  beginLive(lo, hi, tail) {
+    this.live = { lo, hi, tail, cache: null };
+  }
+
+  /** The drag ended: draw everything again. */
+  endLive() {
+    this.live = null;
+    this.layer.changed();
+  }
+
+  /**
+   * Diamonds whose point index is in [lo, hi] (the diamonds are sorted).
+   * @param {number} lo
+   * @param {number} hi
+   * @returns {Int32Array}
+   */
+  diamondsIn(lo, hi) {
+    const d = this.diamonds;
+    const first = (/** @type {number} */ v) => {
+      let a = 0;
+      let b = d.length;
+      while (a < b) {
+        const m = (a + b) >> 1;
+        if (d[m] < v) {
+          a = m + 1;
+        } else {
+          b = m;
+        }
+      }
+      return a;
+    };
+    return d.subarray(first(lo), first(hi + 1));
+  }
+
+  /**
+   * Stroke points [lo, hi] and their diamonds on `ctx` (not cleared).
+   * @param {CanvasRenderingContext2D} ctx
+   * @param {import('ol/Map.js').FrameState} fs
+   * @param {number} lo
+   * @param {number} hi
+   * @param {number} w
+   * @param {number} h
+   * @param {ArrayLike<number>} tf
+   */
+  drawRange_(ctx, fs, lo, hi, w, h, tf) {
+    const pr = fs.pixelRatio;
+    if (hi > lo) {
+      strokePath(ctx, this.flat.subarray(2 * lo, 2 * (hi + 1)), hi - lo + 1, tf, pr, w, h,
+        false);
+    }
+    if (fs.viewState.resolution < this.diamondMaxResolution) {
+      drawDiamonds(ctx, this.flat, this.diamondsIn(lo, hi), tf, pr, w, h, DIAMOND);
+    }
+  }
+
+  /**
+   * A live frame from the caches: the static parts blitted, the rigid tail blitted at its
+   * offset, the changing range stroked.  False when the caches do not fit this frame (the
+   * view changed): then everything is drawn.
+   * @param {CanvasRenderingContext2D} ctx
+   * @param {import('ol/Map.js').FrameState} fs
+   * @param {number} w
+   * @param {number} h
+   * @returns {boolean}
+   */
+  renderLive_(ctx, fs, w, h) {
+    const live = /** @type {any} */ (this.live);
+    const vs = fs.viewState;
+    const tf = fs.coordinateToPixelTransform;
+    const pr = fs.pixelRatio;
+    const view = `${vs.center[0]},${vs.center[1]},${vs.resolution},${w},${h},${pr}`;
+    const { lo, hi, tail } = live;
+    if (!live.cache || live.cache.view !== view) {
+      const make = (/** @type {number} */ cw, /** @type {number} */ ch) => {
+        const c = document.createElement('canvas');
+        c.width = cw;
+        c.height = ch;
+        return c;
+      };
+      const still = make(w, h);
+      const sctx = /** @type {CanvasRenderingContext2D} */ (still.getContext('2d'));
+      this.drawRange_(sctx, fs, 0, lo, w, h, tf);
+      if (!tail) {
+        this.drawRange_(sctx, fs, hi, this.n - 1, w, h, tf);
+      }
+      let moving = null;
+      if (tail) {
+        // the tail on a canvas TAIL_MARGIN larger each side, so it can slide
+        const m = TAIL_MARGIN * pr;
+        moving = make(w + 2 * m, h + 2 * m);
+        const tctx = /** @type {CanvasRenderingContext2D} */ (moving.getContext('2d'));
+        const t2 = [tf[0], tf[1], tf[2], tf[3], tf[4] + m / pr, tf[5] + m / pr];
+        this.drawRange_(tctx, fs, hi, this.n - 1, w + 2 * m, h + 2 * m, t2);
+      }
+      live.cache = { view, still, moving, x: this.flat[2 * hi], y: this.flat[2 * hi + 1] };
+    }
+    const c = live.cache;
+    ctx.clearRect(0, 0, w, h);
+    ctx.drawImage(c.still, 0, 0);
+    if (tail) {
+      // the tail moved with point hi since the cache was made
+      const ex = this.flat[2 * hi] - c.x;
+      const ey = this.flat[2 * hi + 1] - c.y;
+      const dx = (ex * tf[0] + ey * tf[2]) * pr;
+      const dy = (ex * tf[1] + ey * tf[3]) * pr;
+      const m = TAIL_MARGIN * pr;
+      if (Math.abs(dx) > m || Math.abs(dy) > m) {
+        live.cache = null; // slid past its margin: make it again
+        return this.renderLive_(ctx, fs, w, h);
+      }
+      ctx.drawImage(c.moving, Math.round(dx) - m, Math.round(dy) - m);
+    }
+    this.drawRange_(ctx, fs, lo, hi, w, h, tf);
+    return true;
+  }
+
+  /**
    * @param {import('ol/Map.js').FrameState} fs
    * @returns {HTMLElement}
    */
@@ -98,6 +234,12 @@ export class PathLayer {
       canvas.height = h;
     }
     const ctx = /** @type {CanvasRenderingContext2D} */ (canvas.getContext('2d'));
+    if (this.live && this.renderLive_(ctx, fs, w, h)) {
+      if (this.selected >= 0 && this.selected < this.n) {
+        drawDiamonds(ctx, this.flat, [this.selected], tf, pr, w, h, SELECTED);
+      }
+      return this.container;
+    }
     this.drawnVertices = strokePath(ctx, this.flat, this.n, tf, pr, w, h);
     this.drawnDiamonds = fs.viewState.resolution < this.diamondMaxResolution
       ? drawDiamonds(ctx, this.flat, this.diamonds, tf, pr, w, h, DIAMOND) : 0;

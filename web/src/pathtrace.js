@@ -187,10 +187,13 @@ export function tracePath(sink, flat, n, tf, pr, w, h, margin, tol) {
  * @param {number} pr
  * @param {number} w
  * @param {number} h
+ * @param {boolean} [clear]  Clear the canvas first (default).
  * @returns {number} Vertices drawn per stroke.
  */
-export function strokePath(ctx, flat, n, tf, pr, w, h) {
-  ctx.clearRect(0, 0, w, h);
+export function strokePath(ctx, flat, n, tf, pr, w, h, clear = true) {
+  if (clear) {
+    ctx.clearRect(0, 0, w, h);
+  }
   ctx.lineJoin = 'round';
   ctx.lineCap = 'round';
   // traced once (a Path2D), stroked twice
