@@ -180,7 +180,9 @@ def demo_server(tmp_path_factory, browser):
 def test_drag_a_demo_mosaic_to_its_true_position(browser, demo_server):
     """Paper II, Fig. 4: the mosaic at its reported position misses the basemap's features;
     dragged (diamond, mouse) onto the true position it matches them.  Screenshots before,
-    during and after; the aligned one is also docs/mosaic_aligned.png."""
+    during and after; the aligned one is also docs/mosaic_aligned.png with
+    ROVERMAP_UPDATE_DOCS=1."""
+    import os
     import shutil
 
     from rovermap.demo import truth
@@ -220,8 +222,8 @@ def test_drag_a_demo_mosaic_to_its_true_position(browser, demo_server):
         got = mp.js("rm.traverse.position(arg)", idx)
         res = mp.js("rm.view.getResolution()")
         assert np.hypot(got[0] - true_xy[0], got[1] - true_xy[1]) <= 2 * res, (got, true_xy)
-        docs = conf.REPO / "docs" / "mosaic_aligned.png"
-        shutil.copyfile(shot, docs)
+        if os.environ.get("ROVERMAP_UPDATE_DOCS") == "1":  # else the tree stays as it was
+            shutil.copyfile(shot, conf.REPO / "docs" / "mosaic_aligned.png")
         assert not mp.errors, mp.errors
     finally:
         ctx.close()

@@ -5,6 +5,7 @@ conflicts and export."""
 
 from __future__ import annotations
 
+import os
 import time
 from pathlib import Path
 
@@ -330,7 +331,9 @@ def test_loading_indicator_shows_progress(context, server):
 
 
 def test_readme_screenshot(map_page, api):
-    """docs/screenshot.png: the whole site, the traverse, a selected location and its details."""
+    """The README's screenshot: the whole site, the traverse, a selected location and its
+    details (tests/browser/screenshots/readme.png; copied to docs/screenshot.png when
+    ROVERMAP_UPDATE_DOCS=1, so that a test run leaves the tree as it was)."""
     mp = map_page
     t = _trav(api)
     idx = _diamonds(t)[len(_diamonds(t)) // 2]
@@ -338,8 +341,10 @@ def test_readme_screenshot(map_page, api):
     mp.js("(rm.view.fit(rm.extent), true)")
     mp.settle(300)
     path = mp.shot("readme")
-    (Path(__file__).resolve().parents[2] / "docs" / "screenshot.png").write_bytes(
-        path.read_bytes())
+    assert path.stat().st_size > 10_000
+    if os.environ.get("ROVERMAP_UPDATE_DOCS") == "1":
+        (Path(__file__).resolve().parents[2] / "docs" / "screenshot.png").write_bytes(
+            path.read_bytes())
 
 
 SHOWN = "[...rm.mosaics.byPoint.keys()].filter(p => rm.mosaics.layerOf(p).getVisible())"
