@@ -402,6 +402,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--mask-factor", type=int, default=1)
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 2)
     ap.add_argument("--quick", action="store_true", help="shorter sequence (< 1 minute)")
+    ap.add_argument("--seeds", type=int, default=0,
+                    help="also re-place the same pyramids at this many campaign seeds of the "
+                    "layout and print full / exact-bound / culled distinct tiles over the "
+                    "sequence's views (plans only)")
     a = ap.parse_args(argv)
 
     t0 = time.perf_counter()
@@ -422,6 +426,36 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         proj.close()
         shutil.rmtree(scratch, ignore_errors=True)
+
+
+def seed_sweep(ov: Any, base: list[PlacedMosaic], a: argparse.Namespace) -> None:
+    """How much the saving depends on the campaign: the same pyramids at ``a.seeds`` seeds of
+    the layout, distinct tiles over the sequence's views without culling, with the exact
+    bound (erosion 1: every tile showing a pixel) and with culling."""
+    print(f"\n== seed sweep ({a.layout} layout, {len(base)} pyramids, plans only) ==")
+    print(f"{'seed':>5} {'depth':>6} {'full':>6} {'exact':>6} {'culled':>6} {'ratio':>6} "
+          f"{'bound':>6}")
+    ratios = []
+    for seed in range(a.seeds):
+        xy = layout_xy(a.layout, len(base), np.random.default_rng(seed))
+        pos = {m.point: (float(xy[i, 0]), float(xy[i, 1])) for i, m in enumerate(base)}
+        views = [v for k, v in views_for(a.quick, view_centre(pos)) if k == "view"]
+        idx = MosaicIndex([PlacedMosaic(m.point, m.layer_id, m.info, m.draw_order,
+                                        pos[m.point], m.pyramid_dir) for m in base])
+        counts = []
+        for kw in ({"cull": False}, {"erosion": 1}, {"erosion": a.erosion}):
+            got: set[tuple[int, int, int, int]] = set()
+            for v in views:
+                for i in range(v.n):
+                    for j in range(v.n):
+                        b = ov.grid.tile_bounds(v.z, v.x0 + i, v.y0 + j)
+                        got.update(plan_tile(idx, ov.store, b, ov.grid.resolution(v.z), **kw))
+            counts.append(len(got))
+        ratios.append(counts[0] / counts[2])
+        print(f"{seed:>5} {coverage_depth(xy):>6.1f} {counts[0]:>6} {counts[1]:>6} "
+              f"{counts[2]:>6} {ratios[-1]:>5.1f}x {counts[0] / counts[1]:>5.1f}x")
+    print(f"culled ratio over {a.seeds} seeds: min {min(ratios):.1f}x, median "
+          f"{statistics.median(ratios):.1f}x, max {max(ratios):.1f}x  (target >= 5x)")
 
 
 def run(a: argparse.Namespace, proj: Project, src: str, t_gen: float) -> int:
@@ -621,6 +655,9 @@ def run(a: argparse.Namespace, proj: Project, src: str, t_gen: float) -> int:
                 counts.append(len(got))
             print(f"{len(placed):>8} {'z' + str(z):>5} {counts[0]:>6} {counts[1]:>6} "
                   f"{counts[2]:>6} {counts[0] / counts[2]:>5.1f}x {counts[0] / counts[1]:>5.1f}x")
+
+    if a.seeds:
+        seed_sweep(ov, base, a)
 
     # Index: STRtree vs brute force (the paper used a quadtree), dense and spread out.
     for n, side in ((len(ov.index), None), (20_000, 5000.0)):
