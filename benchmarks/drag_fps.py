@@ -17,6 +17,7 @@ The drag is dropped and then undone, so the site is left as it was.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import itertools
 import json
 import math
@@ -25,7 +26,9 @@ import subprocess
 import sys
 import time
 import urllib.request
+from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 REPO = Path(__file__).resolve().parents[1]
 CHROMIUM = "/usr/bin/chromium"
@@ -87,6 +90,41 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
+@contextlib.contextmanager
+def served_page(data: Path, workers: int | None = None) -> Iterator[tuple[Any, Any]]:
+    """``rovermap serve`` of ``data`` on a free port and a headless Chromium page (1280 x 800)
+    on its map, ready; yields ``(browser, page)``, then stops both."""
+    port = free_port()
+    base = f"http://127.0.0.1:{port}"
+    extra = [] if workers is None else ["--workers", str(workers)]
+    server = subprocess.Popen([*rovermap(), "--data", str(data), "serve", "--port", str(port),
+                               *extra], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        for _ in range(300):
+            try:
+                urllib.request.urlopen(base + "/api/site", timeout=2).read()
+                break
+            except OSError:
+                time.sleep(0.1)
+        from playwright.sync_api import sync_playwright
+
+        with sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=ARGS)
+            try:
+                page = browser.new_page(viewport={"width": 1280, "height": 800})
+                page.goto(base + "/")
+                page.wait_for_selector("body[data-ready=true]", timeout=60000)
+                yield browser, page
+            finally:
+                browser.close()
+    finally:
+        server.terminate()
+        try:
+            server.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            server.kill()
+
+
 def stats(frames: list[float]) -> dict[str, float]:
     d = sorted(b - a for a, b in itertools.pairwise(frames))
     if not d:
@@ -145,89 +183,64 @@ def main() -> int:
         print(f"building the --long demo site in {a.data} (a few minutes) ...", flush=True)
         subprocess.run([*rovermap(), "--data", str(a.data), "demo", "--long", "--no-navcam",
                         "--no-serve"], check=True)
-    port = free_port()
-    base = f"http://127.0.0.1:{port}"
-    server = subprocess.Popen([*rovermap(), "--data", str(a.data), "serve", "--port",
-                               str(port), "--workers", "1"],
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    try:
-        for _ in range(300):
-            try:
-                urllib.request.urlopen(base + "/api/site", timeout=2).read()
-                break
-            except OSError:
-                time.sleep(0.1)
-        from playwright.sync_api import sync_playwright
-
-        with sync_playwright() as p:
-            browser = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=ARGS)
-            page = browser.new_page(viewport={"width": 1280, "height": 800})
-            page.goto(base + "/")
-            page.wait_for_selector("body[data-ready=true]", timeout=60000)
-            info = page.evaluate("""(pct) => {
-              const rm = window.rovermap, d = rm.traverse.data;
-              const idx = d.diamonds[d.diamonds.length >> 1];
-              rm.view.setCenter(rm.traverse.position(idx));
-              rm.view.setResolution(rm.fullResolution * 100 / pct);
-              rm.select(idx);
-              return {n: d.n, idx, anchors: d.anchors.size, version: rm.sync.version};
-            }""", a.percent)
-            page.wait_for_function("() => !window.rovermap.loading.busy", timeout=60000)
-            if a.before:
-                page.evaluate(f"() => {{ {a.before}; }}")
-            page.wait_for_timeout(500)
-            box = page.locator("#map").bounding_box()
-            cx, cy = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
-            # reference: the idle page
-            page.evaluate(RECORDER)
-            page.wait_for_timeout(int(a.seconds * 1000))
-            idle_frames, *_ = page.evaluate(STOP)
-            # the drag: round and round a 60 px circle
-            page.mouse.move(cx, cy)
-            page.mouse.down()
-            page.mouse.move(cx + 2, cy)
-            if a.trace:
-                browser.start_tracing(page=page, path=str(a.trace),
-                                      categories=['devtools.timeline', 'blink', 'cc', 'viz',
-                                                  'toplevel', *EXTRA_CATEGORIES])
-            page.evaluate(RECORDER)
-            t0 = time.monotonic()
-            moves = 0
-            if a.driver == "page":
-                # The same circle, one pointermove per frame, dispatched where OpenLayers
-                # listens during a drag (the document), as a real mouse would deliver them.
-                moves = page.evaluate("""([cx, cy, ms]) => new Promise((done) => {
-                  let k = 0; const t0 = performance.now();
-                  const step = () => {
-                    const ang = k * 0.15; k++;
-                    const ev = new PointerEvent('pointermove', {bubbles: true, cancelable: true,
-                      pointerId: 1, pointerType: 'mouse', isPrimary: true, buttons: 1,
-                      clientX: cx + 60 * Math.sin(ang), clientY: cy - 60 + 60 * Math.cos(ang)});
-                    document.elementFromPoint(cx, cy).dispatchEvent(ev);
-                    if (performance.now() - t0 < ms) requestAnimationFrame(step); else done(k);
-                  };
-                  requestAnimationFrame(step);
-                })""", [cx, cy, a.seconds * 1000])
-            else:
-                while time.monotonic() - t0 < a.seconds:
-                    ang = moves * 0.15
-                    page.mouse.move(cx + 60 * math.sin(ang), cy - 60 + 60 * math.cos(ang))
-                    moves += 1
-            drag_frames, bends, renders, refreshes, still = page.evaluate(STOP)
-            if a.trace:
-                browser.stop_tracing()
-            page.mouse.up()
-            page.wait_for_function(f"() => window.rovermap.sync.version > {info['version']}",
-                                   timeout=30000)
-            page.evaluate("() => window.rovermap.sync.edit('undo', "
-                          "(b) => window.rovermap.api.undo(b))")
-            browser.close()
-    finally:
-        server.terminate()
-        try:
-            server.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            server.kill()
+    with served_page(a.data, workers=1) as (browser, page):
+        info = page.evaluate("""(pct) => {
+          const rm = window.rovermap, d = rm.traverse.data;
+          const idx = d.diamonds[d.diamonds.length >> 1];
+          rm.view.setCenter(rm.traverse.position(idx));
+          rm.view.setResolution(rm.fullResolution * 100 / pct);
+          rm.select(idx);
+          return {n: d.n, idx, anchors: d.anchors.size, version: rm.sync.version};
+        }""", a.percent)
+        page.wait_for_function("() => !window.rovermap.loading.busy", timeout=60000)
+        if a.before:
+            page.evaluate(f"() => {{ {a.before}; }}")
+        page.wait_for_timeout(500)
+        box = page.locator("#map").bounding_box()
+        cx, cy = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+        # reference: the idle page
+        page.evaluate(RECORDER)
+        page.wait_for_timeout(int(a.seconds * 1000))
+        idle_frames, *_ = page.evaluate(STOP)
+        # the drag: round and round a 60 px circle
+        page.mouse.move(cx, cy)
+        page.mouse.down()
+        page.mouse.move(cx + 2, cy)
+        if a.trace:
+            browser.start_tracing(page=page, path=str(a.trace),
+                                  categories=['devtools.timeline', 'blink', 'cc', 'viz',
+                                              'toplevel', *EXTRA_CATEGORIES])
+        page.evaluate(RECORDER)
+        t0 = time.monotonic()
+        moves = 0
+        if a.driver == "page":
+            # The same circle, one pointermove per frame, dispatched where OpenLayers
+            # listens during a drag (the document), as a real mouse would deliver them.
+            moves = page.evaluate("""([cx, cy, ms]) => new Promise((done) => {
+              let k = 0; const t0 = performance.now();
+              const step = () => {
+                const ang = k * 0.15; k++;
+                const ev = new PointerEvent('pointermove', {bubbles: true, cancelable: true,
+                  pointerId: 1, pointerType: 'mouse', isPrimary: true, buttons: 1,
+                  clientX: cx + 60 * Math.sin(ang), clientY: cy - 60 + 60 * Math.cos(ang)});
+                document.elementFromPoint(cx, cy).dispatchEvent(ev);
+                if (performance.now() - t0 < ms) requestAnimationFrame(step); else done(k);
+              };
+              requestAnimationFrame(step);
+            })""", [cx, cy, a.seconds * 1000])
+        else:
+            while time.monotonic() - t0 < a.seconds:
+                ang = moves * 0.15
+                page.mouse.move(cx + 60 * math.sin(ang), cy - 60 + 60 * math.cos(ang))
+                moves += 1
+        drag_frames, bends, renders, refreshes, still = page.evaluate(STOP)
+        if a.trace:
+            browser.stop_tracing()
+        page.mouse.up()
+        page.wait_for_function(f"() => window.rovermap.sync.version > {info['version']}",
+                               timeout=30000)
+        page.evaluate("() => window.rovermap.sync.edit('undo', "
+                      "(b) => window.rovermap.api.undo(b))")
     idle, drag = stats(idle_frames), stats(drag_frames)
     bend_mean = sum(bends) / len(bends) if bends else math.nan
     bend_max = max(bends) if bends else math.nan

@@ -21,14 +21,11 @@ from __future__ import annotations
 import argparse
 import itertools
 import json
-import subprocess
 import sys
-import time
-import urllib.request
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from drag_fps import ARGS, CHROMIUM, free_port, print_trace_summary, rovermap, stats
+from drag_fps import print_trace_summary, served_page, stats
 
 FRAMES = """() => {
   window.__frames = []; window.__rec = true;
@@ -127,45 +124,21 @@ def main() -> int:
               file=sys.stderr)
         return 2
     plan = json.loads(plan_file.read_text())
-    port = free_port()
-    base = f"http://127.0.0.1:{port}"
-    server = subprocess.Popen([*rovermap(), "--data", str(a.data), "serve", "--port",
-                               str(port)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    try:
-        for _ in range(300):
-            try:
-                urllib.request.urlopen(base + "/api/site", timeout=2).read()
-                break
-            except OSError:
-                time.sleep(0.1)
-        from playwright.sync_api import sync_playwright
-
-        with sync_playwright() as p:
-            browser = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=ARGS)
-            page = browser.new_page(viewport={"width": 1280, "height": 800})
-            page.goto(base + "/")
-            page.wait_for_selector("body[data-ready=true]", timeout=60000)
-            box = page.locator("#map").bounding_box()
-            places = []
-            if plan.get("dense_box"):
-                b = plan["dense_box"]
-                places.append(("dense", [(b[0] + b[2]) / 2, (b[1] + b[3]) / 2]))
-            # the Navcam location farthest from any other: one mosaic in view
-            lone, gap = page.evaluate(LONE, [e["point"] for e in plan["locations"]])
-            places.append(("lone", page.evaluate(
-                "(i) => window.rovermap.traverse.position(i)", lone)))
-            n_mosaics = page.evaluate(
-                "() => window.rovermap.mosaics ? window.rovermap.mosaics.byPoint.size : 0")
-            results = [run_place(page, name, c, a.percent, a.seconds, box,
-                                 (browser, a.trace) if a.trace and k == 0 else None)
-                       for k, (name, c) in enumerate(places)]
-            browser.close()
-    finally:
-        server.terminate()
-        try:
-            server.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            server.kill()
+    with served_page(a.data) as (browser, page):
+        box = page.locator("#map").bounding_box()
+        places = []
+        if plan.get("dense_box"):
+            b = plan["dense_box"]
+            places.append(("dense", [(b[0] + b[2]) / 2, (b[1] + b[3]) / 2]))
+        # the Navcam location farthest from any other: one mosaic in view
+        lone, gap = page.evaluate(LONE, [e["point"] for e in plan["locations"]])
+        places.append(("lone", page.evaluate(
+            "(i) => window.rovermap.traverse.position(i)", lone)))
+        n_mosaics = page.evaluate(
+            "() => window.rovermap.mosaics ? window.rovermap.mosaics.byPoint.size : 0")
+        results = [run_place(page, name, c, a.percent, a.seconds, box,
+                             (browser, a.trace) if a.trace and k == 0 else None)
+                   for k, (name, c) in enumerate(places)]
     print(f"site {a.data}: {n_mosaics} mosaics; zoom {a.percent:g} %, {a.seconds:g} s a phase; "
           f"lone location {lone} ({gap:.0f} m from the next)")
     print(f"{'place':6} {'phase':5} {'frames':>6} {'mean ms':>8} {'p95 ms':>7} {'max ms':>7} "
