@@ -252,6 +252,14 @@ def generate_traverse(terrain: Terrain, *, seed: int = 0, long: bool = False,
     ths: list[float] = [theta]
     epss: list[float] = [eps]
     dix: list[int] = [-1]
+
+    def record(drive: int) -> None:
+        """Append the rover's current true and reported state as a point of ``drive``."""
+        tru.append((tx, ty))
+        rep.append((rx, ry))
+        ths.append(theta)
+        epss.append(eps)
+        dix.append(drive)
     ends: list[int] = []
     end_dense: list[bool] = []
     end_dir: list[float] = []
@@ -333,17 +341,9 @@ def generate_traverse(terrain: Terrain, *, seed: int = 0, long: bool = False,
                     rx += c * math.sin(theta + eps)
                     ry += c * math.cos(theta + eps)
                     tx, ty = nx, ny
-                    tru.append((tx, ty))
-                    rep.append((rx, ry))
-                    ths.append(theta)
-                    epss.append(eps)
-                    dix.append(d)
+                    record(d)
                 if dix[-1] != d:  # re-imaging from the same spot: a point that does not move
-                    tru.append((tx, ty))
-                    rep.append((rx, ry))
-                    ths.append(theta)
-                    epss.append(eps)
-                    dix.append(d)
+                    record(d)
                 slips.append(f)
                 odos.append(e)
                 ends.append(len(tru) - 1)
@@ -426,11 +426,7 @@ def generate_traverse(terrain: Terrain, *, seed: int = 0, long: bool = False,
                 rx += c * math.sin(theta + eps)
                 ry += c * math.cos(theta + eps)
                 tx, ty = nx, ny
-                tru.append((tx, ty))
-                rep.append((rx, ry))
-                ths.append(theta)
-                epss.append(eps)
-                dix.append(d)
+                record(d)
                 budget += c
             if dix[-1] != d:  # no step was possible: the drive is abandoned
                 slips.pop()
