@@ -120,6 +120,25 @@ class MapPage:
     def map_box(self) -> dict[str, float]:
         return self.page.locator("#map").bounding_box()
 
+    def select(self, idx: int, percent: float = 400) -> list[float]:
+        """Centre location ``idx`` at ``percent`` zoom and click its diamond; waits for its
+        details; returns its position."""
+        pos = self.js("rm.traverse.position(arg)", idx)
+        self.set_view(pos, percent)
+        px, py = self.pixel_of(*pos)
+        self.page.mouse.click(px, py)
+        self.page.wait_for_selector(f"#details[data-idx='{idx}']")
+        return pos
+
+    def press_and_drag(self, px: float, py: float, steps: int, dx: float = 4,
+                       dy: float = 3) -> None:
+        """Press the left button at page pixel (px, py) and move by (dx, dy) ``steps`` times
+        (still pressed)."""
+        self.page.mouse.move(px, py)
+        self.page.mouse.down()
+        for k in range(1, steps + 1):
+            self.page.mouse.move(px + dx * k, py + dy * k)
+
     def pixel_of(self, x: float, y: float) -> tuple[float, float]:
         """Page pixel of site coordinate (x, y)."""
         px = self.js("rm.map.getPixelFromCoordinate(arg)", [x, y])

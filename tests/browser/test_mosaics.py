@@ -30,15 +30,6 @@ def _pos(api, idx):
     return [c[2 * idx], c[2 * idx + 1]]
 
 
-def _select(mp, idx, percent):
-    pos = mp.js("rm.traverse.position(arg)", idx)
-    mp.set_view(pos, percent)
-    px, py = mp.pixel_of(*pos)
-    mp.page.mouse.click(px, py)
-    mp.page.wait_for_selector(f"#details[data-idx='{idx}']")
-    return pos
-
-
 def _wait_version(mp, version):
     mp.page.wait_for_function(f"() => window.rovermap.sync.version >= {version}", timeout=5000)
     mp.settle()
@@ -85,7 +76,7 @@ def test_dragged_mosaic_moves_live_and_is_see_through(map_page, api):
     mosaics = api.get("/api/mosaics").json()
     idx = mosaics[0]["point"]
     t0 = _trav(api)
-    pos = _select(mp, idx, 200)
+    pos = mp.select(idx, 200)
     u = _away(api, mosaics, idx)
     probe = [pos[0] + 14.3 * u[0], pos[1] + 14.3 * u[1]]   # just outside the 14 m disc
     near = [pos[0] + 5 * u[0], pos[1] + 5 * u[1]]
@@ -126,7 +117,7 @@ def test_show_only_this_mosaic(map_page, api):
     mosaics = api.get("/api/mosaics").json()
     points = sorted(m["point"] for m in mosaics)
     idx = points[1]
-    _select(mp, idx, 50)
+    mp.select(idx, 50)
     mp.settle()
     drawn = lambda: sorted({d["point"] for d in mp.js("rm.mosaics.drawn")})  # noqa: E731
     assert drawn() == points

@@ -228,6 +228,18 @@ def test_culling_fetches_only_planned_tiles_and_draws_the_same(browser, overlap,
                       zip(VIEWS, on["pics"], off["pics"], strict=True)))
 
 
+def _reorder(mp: Any, point: int, where: str) -> None:
+    """Bring a location's mosaic to the front or send it back (its details panel's button)
+    and wait for the new mosaic list to be drawn."""
+    key = mp.js("rm.mosaics.listKey")
+    mp.js("(rm.select(arg), true)", point)
+    mp.page.wait_for_selector(f"#details[data-idx='{point}'] .d-{where}")
+    mp.page.click(f"#details .d-{where}")
+    mp.page.wait_for_function("k => window.rovermap.mosaics.listKey !== k", arg=key)
+    mp.settle()
+    mp.js("(rm.select(-1), true)")
+
+
 def test_bring_to_front_changes_what_is_drawn(browser, overlap):
     base, centre = overlap["base"], overlap["centre"]
     bottom = overlap["stacked"][0]
@@ -237,13 +249,7 @@ def test_bring_to_front_changes_what_is_drawn(browser, overlap):
         before = _picture(mp)
         mine = [u for u in rec["tiles"] if u.startswith(f"/tiles/{PREFIX}{bottom}/")]
         assert not mine, "a fully hidden mosaic is not fetched"
-        key = mp.js("rm.mosaics.listKey")
-        mp.js("(rm.select(arg), true)", bottom)
-        mp.page.wait_for_selector(f"#details[data-idx='{bottom}'] .d-front")
-        mp.page.click("#details .d-front")
-        mp.page.wait_for_function("k => window.rovermap.mosaics.listKey !== k", arg=key)
-        mp.settle()
-        mp.js("(rm.select(-1), true)")
+        _reorder(mp, bottom, "front")
         after = _picture(mp)
         mine = [u for u in rec["tiles"] if u.startswith(f"/tiles/{PREFIX}{bottom}/")]
         assert mine, "brought to the front, its tiles are fetched"
@@ -251,13 +257,7 @@ def test_bring_to_front_changes_what_is_drawn(browser, overlap):
         assert _differ(before, after) > 0.02, _differ(before, after)
         mp.shot("overlay-brought-to-front")
         # and back: the first picture again
-        key = mp.js("rm.mosaics.listKey")
-        mp.js("(rm.select(arg), true)", bottom)
-        mp.page.wait_for_selector(f"#details[data-idx='{bottom}'] .d-back")
-        mp.page.click("#details .d-back")
-        mp.page.wait_for_function("k => window.rovermap.mosaics.listKey !== k", arg=key)
-        mp.settle()
-        mp.js("(rm.select(-1), true)")
+        _reorder(mp, bottom, "back")
         again = _picture(mp)
         assert _differ(before, again) <= 0.005
         assert bottom not in {d["point"] for d in mp.js("rm.mosaics.drawn")}

@@ -37,15 +37,6 @@ def _corrected(mp):
     return np.asarray(mp.js("Array.from(rm.traverse.data.corrected)")).reshape(-1, 2)
 
 
-def _select(mp, idx, percent=400):
-    pos = mp.js("rm.traverse.position(arg)", idx)
-    mp.set_view(pos, percent)
-    px, py = mp.pixel_of(*pos)
-    mp.page.mouse.click(px, py)
-    mp.page.wait_for_selector(f"#details[data-idx='{idx}']")
-    return pos
-
-
 def _wait_version(mp, version, timeout=5.0):
     mp.page.wait_for_function(f"() => window.rovermap.sync.version >= {version}",
                               timeout=timeout * 1000)
@@ -74,7 +65,7 @@ def test_details_panel(map_page, api):
     mp = map_page
     t = _trav(api)
     idx = _diamonds(t)[0]
-    _select(mp, idx)
+    mp.select(idx)
     loc = api.get(f"/api/locations/{idx}").json()
     d = mp.page.locator("#details")
     assert d.locator("h2").text_content() == f"Location {idx}"
@@ -99,13 +90,10 @@ def test_drag_bends_path_like_the_reference_and_undo_redo(map_page, api, new_map
     t0 = _trav(api)
     dia = _diamonds(t0)
     idx = dia[len(dia) // 2]
-    pos = _select(mp, idx)
+    pos = mp.select(idx)
     px, py = mp.pixel_of(*pos)
     page = mp.page
-    page.mouse.move(px, py)
-    page.mouse.down()
-    for k in range(1, 21):
-        page.mouse.move(px + 3 * k, py - 2 * k)
+    mp.press_and_drag(px, py, 20, 3, -2)
     page.wait_for_timeout(100)  # the last animation frame
     # live, during the drag: the line's coordinates are the reference stretch
     live = mp.js("rm.traverse.position(arg)", idx)
@@ -184,13 +172,10 @@ def test_line_is_drawn_where_the_path_is_during_and_after_a_drag(map_page, api):
     t0 = _trav(api)
     dia = _diamonds(t0)
     idx = dia[len(dia) // 2]
-    pos = _select(mp, idx, percent=200)
+    pos = mp.select(idx, 200)
     px, py = mp.pixel_of(*pos)
     page = mp.page
-    page.mouse.move(px, py)
-    page.mouse.down()
-    for k in range(1, 16):
-        page.mouse.move(px + 4 * k, py + 3 * k)
+    mp.press_and_drag(px, py, 15)
     page.wait_for_timeout(200)  # the last animation frames
     assert mp.js("rm.rebender.count") > 0
     live = _corrected(mp)
@@ -214,7 +199,7 @@ def test_arrow_keys_nudge_by_centimetres(map_page, api):
     mp = map_page
     t0 = _trav(api)
     idx = _diamonds(t0)[1]
-    pos = _select(mp, idx)
+    pos = mp.select(idx)
     mp.page.locator("#map").focus()
     for key in ("ArrowRight", "ArrowRight", "ArrowRight", "Shift+ArrowUp", "ArrowLeft"):
         mp.page.keyboard.press(key)
@@ -234,7 +219,7 @@ def test_typed_position_entry(map_page, api):
     mp = map_page
     t0 = _trav(api)
     idx = _diamonds(t0)[2]
-    pos = _select(mp, idx)
+    pos = mp.select(idx)
     d = mp.page.locator("#details")
     d.locator(".d-x").fill(f"{pos[0] + 1.5:.2f}")
     d.locator(".d-y").fill(f"{pos[1] - 0.25:.2f}")
@@ -283,7 +268,7 @@ def test_two_pages_see_each_other_and_stale_edits_conflict(map_page, new_map_pag
     b.js("(rm.sync.stream.close(), true)")
     a.js("rm.api.postCorrection(arg[0], arg[1], arg[2], arg[3])",
          [idx, pos[0] + 3.0, pos[1], r["version"]])
-    _select(b, idx)
+    b.select(idx)
     b.page.locator("#map").focus()
     b.page.keyboard.press("ArrowRight")
     b.page.wait_for_selector("#message[data-kind=conflict]", timeout=3000)
@@ -337,7 +322,7 @@ def test_readme_screenshot(map_page, api):
     mp = map_page
     t = _trav(api)
     idx = _diamonds(t)[len(_diamonds(t)) // 2]
-    _select(mp, idx, percent=100)
+    mp.select(idx, 100)
     mp.js("(rm.view.fit(rm.extent), true)")
     mp.settle(300)
     path = mp.shot("readme")
@@ -364,13 +349,10 @@ def test_mosaics_follow_their_location(map_page, api):
         assert mp.js("rm.mosaics.layerOf(arg).isVisible(rm.view)", idx) is shown, pct
     # centred on the location's corrected position
     assert mp.js("rm.mosaics.byPoint.get(arg).grid.shift", idx) == pytest.approx(pos)
-    _select(mp, idx, percent=200)
+    mp.select(idx, 200)
     px, py = mp.pixel_of(*pos)
     page = mp.page
-    page.mouse.move(px, py)
-    page.mouse.down()
-    for k in range(1, 11):
-        page.mouse.move(px + 4 * k, py + 3 * k)
+    mp.press_and_drag(px, py, 10)
     page.wait_for_timeout(100)
     live = mp.js("rm.traverse.position(arg)", idx)
     assert live != pytest.approx(pos)
@@ -403,7 +385,7 @@ def test_undo_right_after_a_nudge_is_not_a_conflict(map_page, api):
     mp = map_page
     t0 = _trav(api)
     idx = _diamonds(t0)[1]
-    _select(mp, idx)
+    mp.select(idx)
     mp.page.locator("#map").focus()
     mp.page.keyboard.press("ArrowDown")
     mp.page.keyboard.press("Control+Z")
