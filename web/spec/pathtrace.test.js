@@ -1,7 +1,7 @@
-// tracePath: the traverse line's drawing rule (visible segments, thinned to a tolerance).
+// pathtrace.js: the traverse's drawing rules (visible segments, thinned to a tolerance; diamonds).
 import { test } from 'node:test';
 import assert from 'node:assert/strict';
-import { tracePath } from '../src/pathlayer.js';
+import { tracePath } from '../src/pathtrace.js';
 
 /** A sink that records runs of vertices. */
 function recorder() {

@@ -43,7 +43,7 @@ export class Rebender {
     const { anchorIdx, moved } = this.anchors;
     const lo = moved > 0 ? anchorIdx[moved - 1] : idx;
     const last = moved + 1 >= anchorIdx.length;
-    this.view.path?.beginLive(lo, last ? idx : anchorIdx[moved + 1], last);
+    this.view.path.beginLive(lo, last ? idx : anchorIdx[moved + 1], last);
   }
 
   /** True between begin() and end()/cancel(). */
@@ -119,7 +119,7 @@ export class Rebender {
     this.idx = -1;
     this.anchors = null;
     this.saved = null;
-    this.view.path?.endLive();
+    this.view.path.endLive();
   }
 }
 

@@ -611,9 +611,15 @@ export class MosaicOverlay {
     const grid = this.plans.grid;
     const gz = gridZ(grid, fs.viewState.resolution);
     const [vx, vy] = this.viewOrigin_(fs);
+    const res = fs.viewState.resolution;
+    // per entry, once a frame: its footprint, what a composite depends on, whether it is here
     const boxes = planned.map((t) => mosaicTileBounds(t.m.entry.info, t.m.grid.shift[0],
       t.m.grid.shift[1], t.z, t.x, t.y));
-    const seen = new Set();
+    const keys = planned.map((t) =>
+      `${t.url}@${t.m.grid.shift[0]},${t.m.grid.shift[1]}*${t.m.layer.getOpacity()}`);
+    const loaded = planned.map((t) => this.image_(t.url).state === 'loaded');
+    /** @type {Set<number>} Entries meeting a map tile in view. */
+    const used = new Set();
     for (const [z, x, y] of gridTilesIn(grid, gz, ext)) {
       const tb = gridTileBounds(grid, z, x, y);
       const idx = [];
@@ -626,23 +632,18 @@ export class MosaicOverlay {
       if (!idx.length) {
         continue;
       }
+      idx.forEach((i) => used.add(i));
       const r = this.worldRect_(fs, tb);
       const cw = r[2] - r[0];
       const ch = r[3] - r[1];
-      const res = fs.viewState.resolution;
-      const ckey = idx.map((i) => {
-        const t = planned[i];
-        return `${t.url}@${t.m.grid.shift[0]},${t.m.grid.shift[1]}*${t.m.layer.getOpacity()}`;
-      }).join(';');
+      const ckey = idx.map((i) => keys[i]).join(';');
       const tkey = `${z}/${x}/${y}`;
       let comp = this.composites.get(tkey);
-      const exact = !!comp && comp.ckey === ckey && comp.res === res &&
-        comp.pr === fs.pixelRatio;
-      const scaled = !!comp && comp.ckey === ckey && !exact && !stable;
-      if (!exact && !scaled) {
+      const same = comp?.ckey === ckey;
+      const exact = same && comp?.res === res && comp?.pr === fs.pixelRatio;
+      if (!exact && !(same && !stable)) { // remade, unless a scaled one will do for now
         comp = undefined;
-        const loaded = idx.every((i) => this.image_(planned[i].url).state === 'loaded');
-        if (stable && loaded && cw > 0 && ch > 0) {
+        if (stable && idx.every((i) => loaded[i]) && cw > 0 && ch > 0) {
           const c = document.createElement('canvas');
           c.width = cw;
           c.height = ch;
@@ -679,11 +680,10 @@ export class MosaicOverlay {
         }
         ctx.restore();
       }
-      for (const i of idx) {
-        if (!seen.has(i) && this.image_(planned[i].url).state === 'loaded') {
-          seen.add(i);
-          drawn.push({ point: planned[i].m.entry.point, url: planned[i].url });
-        }
+    }
+    for (const i of used) {
+      if (loaded[i]) {
+        drawn.push({ point: planned[i].m.entry.point, url: planned[i].url });
       }
     }
   }

@@ -24,8 +24,6 @@
 import Layer from 'ol/layer/Layer.js';
 import { strokePath, drawDiamonds, DIAMOND, SELECTED } from './pathtrace.js';
 
-export { tracePath } from './pathtrace.js';
-
 /** Pixels the rigid tail's cached canvas extends past the view on each side (CSS px). */
 const TAIL_MARGIN = 400;
 
