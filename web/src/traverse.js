@@ -74,10 +74,9 @@ export class TraverseView {
     // Line, diamonds and the selected diamond: drawn from `data.corrected` directly, re-read
     // every frame (pathlayer.js).  Diamonds show when resolution < fullResolution * 100 / 5
     // (zoom >= 5 %), with a hair of slack for the float division.
-    this.diamondMaxResolution = ((fullResolution * 100) / DIAMOND_MIN_PERCENT) * (1 + 1e-9);
     this.path = new PathLayer({ zIndex: TRAVERSE_Z,
       properties: { id: 'traverse', name: 'Traverse' },
-      diamondMaxResolution: this.diamondMaxResolution });
+      diamondMaxResolution: ((fullResolution * 100) / DIAMOND_MIN_PERCENT) * (1 + 1e-9) });
     this.lineLayer = this.path.layer;
     /** @type {number} Selected location index or -1. */
     this.selected = -1;
@@ -89,7 +88,7 @@ export class TraverseView {
   /** True when diamonds are drawn at the current zoom. */
   diamondsVisible() {
     const r = this.map.getView().getResolution();
-    return r !== undefined && r < this.diamondMaxResolution;
+    return r !== undefined && r < this.path.diamondMaxResolution;
   }
 
   /**
