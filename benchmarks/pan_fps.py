@@ -87,13 +87,13 @@ def run_place(page, name: str, centre: list[float], percent: float, seconds: flo
     cx, cy = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
     out = {}
     for phase, script in (("pan", PAN), ("zoom", ZOOM)):
-        if trace and phase == "pan":
+        if trace and phase == trace[2]:
             trace[0].start_tracing(page=page, path=str(trace[1]), categories=[
                 "devtools.timeline", "blink", "cc", "viz", "toplevel"])
         page.evaluate(FRAMES)
         page.evaluate(script, [cx, cy, seconds * 1000])
         frames, s0, s1 = page.evaluate(STOP)
-        if trace and phase == "pan":
+        if trace and phase == trace[2]:
             trace[0].stop_tracing()
         st = stats(frames)
         d = sorted(b - a for a, b in itertools.pairwise(frames))
@@ -115,6 +115,8 @@ def main() -> int:
     ap.add_argument("--seconds", type=float, default=4.0)
     ap.add_argument("--trace", type=Path, default=None,
                     help="write a Chromium trace of the dense area's pan here and summarise it")
+    ap.add_argument("--trace-phase", choices=("pan", "zoom"), default="pan",
+                    help="the phase --trace records")
     ap.add_argument("--percent", type=float, default=100.0,
                     help="zoom while panning (mosaics show from 50 %%)")
     a = ap.parse_args()
@@ -137,7 +139,7 @@ def main() -> int:
         n_mosaics = page.evaluate(
             "() => window.rovermap.mosaics ? window.rovermap.mosaics.byPoint.size : 0")
         results = [run_place(page, name, c, a.percent, a.seconds, box,
-                             (browser, a.trace) if a.trace and k == 0 else None)
+                             (browser, a.trace, a.trace_phase) if a.trace and k == 0 else None)
                    for k, (name, c) in enumerate(places)]
     print(f"site {a.data}: {n_mosaics} mosaics; zoom {a.percent:g} %, {a.seconds:g} s a phase; "
           f"lone location {lone} ({gap:.0f} m from the next)")

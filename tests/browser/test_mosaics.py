@@ -15,9 +15,10 @@ from rovermap.overlay.index import choose_level
 
 pytestmark = pytest.mark.browser
 
+# the canvas is drawn with a margin and shown moved (web/src/retained.js): its pixel under px
 ALPHA = ("(() => { const c = rm.mosaics.canvas; const px = rm.map.getPixelFromCoordinate(arg);"
-         " const r = c.width / rm.map.getSize()[0];"
-         " return c.getContext('2d').getImageData(Math.round(px[0] * r), Math.round(px[1] * r),"
+         " const q = rm.mosaics.retained.pixel(px);"
+         " return c.getContext('2d').getImageData(Math.round(q[0]), Math.round(q[1]),"
          " 1, 1).data[3]; })()")
 
 

@@ -27,6 +27,7 @@ import Layer from 'ol/layer/Layer.js';
 import TileGrid from 'ol/tilegrid/TileGrid.js';
 import { gridOptions, tileUrl } from './tilegrid.js';
 import * as api from './api/client.js';
+import { Retained } from './retained.js';
 import {
   PlanCache, chooseLevel, gridResolution, gridTileBounds, gridTilesIn, gridZ, mosaicTileBounds, mosaicTilesIn,
   unionPlans,
@@ -38,10 +39,13 @@ export const MOSAIC_MIN_PERCENT = 50;
 export const DRAG_OPACITY = 0.5;
 /** z-index of the mosaics: above the tile layers, below the traverse. */
 export const MOSAICS_Z = 1000;
-/** Map-tile composites kept (each at most ~362 x 362 px). */
-const COMPOSITES = 96;
-/** Tile images kept in memory. */
-export const IMAGE_CACHE = 1500;
+/** Map-tile composites kept (each at most ~362 x 362 px): two zoom levels of a view and its
+ * margin. */
+const COMPOSITES = 160;
+/** Composites made in one frame (each draws all the mosaic tiles planned in its map tile). */
+const COMPOSITES_PER_FRAME = 8;
+/** Decoded tile images kept (256 KB each at 256 px). */
+export const IMAGE_CACHE = 600;
 /** Coarser loaded levels tried while a tile loads (no downloads). */
 const FALLBACK_LEVELS = 4;
 
@@ -132,8 +136,9 @@ export function cullingFromUrl(search = globalThis.location?.search ?? '') {
 
 /**
  * @typedef {Object} TileImage
- * @property {HTMLImageElement} img
+ * @property {ImageBitmap | null} img  Decoded (off the main thread) once loaded.
  * @property {'loading' | 'loaded' | 'error'} state
+ * @property {AbortController} ctl
  */
 
 /** The mosaics. */
@@ -197,6 +202,12 @@ export class MosaicOverlay {
     Object.assign(this.container.style, { position: 'absolute', width: '100%', height: '100%',
       pointerEvents: 'none' });
     this.container.appendChild(this.canvas);
+    /** Pans and zooms move the last picture while nothing in it changed (retained.js). */
+    this.retained = new Retained(this.canvas, { partial: true });
+    /** Revision: bumped by every change to what is drawn ({@link changed}). */
+    this.rev = 0;
+    /** The last frame drew nothing (returned the layers' shared canvas). */
+    this.lastEmpty = true;
     /** The one layer that draws every mosaic. */
     this.layer = new Layer({
       // OpenLayers passes the previous layer's element as a second argument (untyped).
@@ -208,7 +219,7 @@ export class MosaicOverlay {
     map.addLayer(this.layer);
     // a moved view is "loading" until its frame is drawn (tests wait for the tiles it needs)
     const view = map.getView();
-    view.on(['change:center', 'change:resolution'], () => this.changed());
+    view.on(['change:center', 'change:resolution'], () => this.viewChanged_());
     map.on('postrender', () => {
       if (this.drawn.length && !this.layer.isVisible()) {
         this.drawn = []; // out of range: nothing drawn
@@ -324,6 +335,12 @@ export class MosaicOverlay {
 
   /** Redraw (and count as loading until the frame is drawn, when the layer is in view). */
   changed() {
+    this.rev++;
+    this.viewChanged_();
+  }
+
+  /** The view moved: redraw (retained.js decides whether the last picture will do). */
+  viewChanged_() {
     if (!this.renderPending && this.layer.isVisible()) {
       this.renderPending = true;
       this.loading.job('mosaics', true);
@@ -414,24 +431,33 @@ export class MosaicOverlay {
       this.images.set(url, t);
       return t;
     }
-    const img = new Image();
-    img.decoding = 'async';
-    t = { img, state: 'loading' };
-    const tile = t;
-    img.onload = () => {
-      tile.state = 'loaded';
+    // fetched and decoded off the main thread (createImageBitmap of the blob): drawing a
+    // decoded bitmap costs no decode in the frame that first draws it
+    const ctl = new AbortController();
+    /** @type {TileImage} */
+    const tile = { img: null, state: 'loading', ctl };
+    t = tile;
+    const done = (/** @type {ImageBitmap | null} */ bm) => {
+      if (ctl.signal.aborted) {
+        bm?.close();
+        return;
+      }
+      tile.img = bm;
+      tile.state = bm ? 'loaded' : 'error';
       this.busy_();
       this.changed();
     };
-    img.onerror = () => {
-      tile.state = 'error';
-      this.busy_();
-      this.changed();
-    };
+    fetch(api.url(url), { signal: ctl.signal })
+      .then((r) => (r.ok ? r.blob() : Promise.reject(new Error(`${r.status} ${url}`))))
+      .then((b) => createImageBitmap(b))
+      .then(done, (err) => {
+        if (err?.name !== 'AbortError') {
+          done(null);
+        }
+      });
     this.images.set(url, t);
     this.requested.add(url);
     this.fetches++;
-    img.src = api.url(url);
     return t;
   }
 
@@ -452,8 +478,7 @@ export class MosaicOverlay {
   trim_(needed) {
     for (const [url, t] of this.images) {
       if (t.state === 'loading' && !needed.has(url)) {
-        t.img.onload = t.img.onerror = null;
-        t.img.src = '';
+        t.ctl.abort();
         this.images.delete(url);
       }
     }
@@ -463,6 +488,7 @@ export class MosaicOverlay {
         break;
       }
       if (!needed.has(url)) {
+        this.images.get(url)?.img?.close();
         this.images.delete(url);
         extra--;
       }
@@ -478,30 +504,29 @@ export class MosaicOverlay {
    * @returns {HTMLElement | null}
    */
   render_(fs, target) {
-    const canvas = this.canvas;
-    const pr = fs.pixelRatio;
-    const w = Math.round(fs.size[0] * pr);
-    const h = Math.round(fs.size[1] * pr);
-    if (canvas.width !== w || canvas.height !== h) {
-      canvas.width = w;
-      canvas.height = h;
-    }
-    const ctx = /** @type {CanvasRenderingContext2D} */ (canvas.getContext('2d'));
-    ctx.clearRect(0, 0, w, h);
-    const list = this.drawList_(fs);
-    const needed = new Set(list.map((t) => t.url));
     const res = fs.viewState.resolution;
+    if (this.retained.reuse(fs, this.rev)) {
+      // nothing it shows changed and the view only moved: the last picture, moved
+      this.lastResolution = res;
+      this.renderPending = false;
+      this.loading.job('mosaics', false);
+      return this.lastEmpty ? (target ?? null) : this.container;
+    }
+    // drawn with a margin round the view, so that pans and zooms can move it (retained.js)
+    const { fs: g, ctx } = this.retained.begin(fs, this.rev);
+    const list = this.drawList_(g);
+    const needed = new Set(list.map((t) => t.url));
     const stable = res === this.lastResolution;
     this.lastResolution = res;
     /** @type {{point: number, url: string}[]} */
     const drawn = [];
     const planned = list.filter((t) => t.planned);
     if (planned.length) {
-      this.drawComposited_(ctx, fs, planned, drawn, stable);
+      this.drawComposited_(ctx, g, planned, drawn, stable, /** @type {number[]} */ (fs.extent));
     }
     for (const t of list) {
       if (!t.planned) {
-        this.drawEntry_(ctx, fs, t, null, drawn);
+        this.drawEntry_(ctx, g, t, null, drawn);
       }
     }
     ctx.globalAlpha = 1;
@@ -510,6 +535,10 @@ export class MosaicOverlay {
     this.renderPending = false;
     this.loading.job('mosaics', false);
     this.busy_();
+    if (!stable && planned.length) {
+      this.changed(); // composites are made once the resolution holds: the next frame
+    }
+    this.lastEmpty = !list.length;
     // The mosaics get a canvas of their own above the basemap layers' shared canvas; the
     // traverse, places and tool layers above them start a new shared canvas on top.
     return list.length ? this.container : (target ?? null);
@@ -572,7 +601,7 @@ export class MosaicOverlay {
     ctx.imageSmoothingEnabled = fs.viewState.resolution >= tileRes * 0.999;
     const im = this.image_(t.url);
     if (im.state === 'loaded') {
-      ctx.drawImage(im.img, x0, y0, dw, dh);
+      ctx.drawImage(/** @type {ImageBitmap} */ (im.img), x0, y0, dw, dh);
       drawn?.push({ point: t.m.entry.point, url: t.url });
       return true;
     }
@@ -584,7 +613,7 @@ export class MosaicOverlay {
       if (parent && parent.state === 'loaded') {
         const k = 2 ** d;
         const sw = ts / k;
-        ctx.drawImage(parent.img, (t.x % k) * sw, (t.y % k) * sw, sw, sw, x0, y0, dw, dh);
+        ctx.drawImage(/** @type {ImageBitmap} */ (parent.img), (t.x % k) * sw, (t.y % k) * sw, sw, sw, x0, y0, dw, dh);
         break;
       }
     }
@@ -605,8 +634,11 @@ export class MosaicOverlay {
    * @param {boolean} stable  The resolution is the last frame's: composites may be made.
    *   While it changes (a zoom animation) a composite of the same tiles made at another
    *   resolution is drawn scaled, as map libraries draw their tiles during a zoom.
+   * @param {number[]} view  The view's own extent (`fs` has it grown by the margin): at most
+   *   COMPOSITES_PER_FRAME composites are made a frame, those in view first; the rest are
+   *   drawn scaled or directly in view, left out in the margin, and made in later frames.
    */
-  drawComposited_(ctx, fs, planned, drawn, stable) {
+  drawComposited_(ctx, fs, planned, drawn, stable, view) {
     const ext = /** @type {number[]} */ (fs.extent);
     const grid = this.plans.grid;
     const gz = gridZ(grid, fs.viewState.resolution);
@@ -620,8 +652,15 @@ export class MosaicOverlay {
     const loaded = planned.map((t) => this.image_(t.url).state === 'loaded');
     /** @type {Set<number>} Entries meeting a map tile in view. */
     const used = new Set();
-    for (const [z, x, y] of gridTilesIn(grid, gz, ext)) {
-      const tb = gridTileBounds(grid, z, x, y);
+    const meets = (/** @type {number[]} */ b) =>
+      b[0] < view[2] && view[0] < b[2] && b[1] < view[3] && view[1] < b[3];
+    const cells = gridTilesIn(grid, gz, ext).map((t) => {
+      const tb = gridTileBounds(grid, t[0], t[1], t[2]);
+      return { t, tb, inView: meets(tb) };
+    }).sort((a, b) => Number(b.inView) - Number(a.inView));
+    let made = 0;
+    let deferred = false;
+    for (const { t: [z, x, y], tb, inView } of cells) {
       const idx = [];
       for (let i = 0; i < planned.length; i++) {
         const b = boxes[i];
@@ -642,8 +681,13 @@ export class MosaicOverlay {
       const same = comp?.ckey === ckey;
       const exact = same && comp?.res === res && comp?.pr === fs.pixelRatio;
       if (!exact && !(same && !stable)) { // remade, unless a scaled one will do for now
+        const old = same ? comp : undefined;
         comp = undefined;
-        if (stable && idx.every((i) => loaded[i]) && cw > 0 && ch > 0) {
+        if (stable && made >= COMPOSITES_PER_FRAME) {
+          deferred = true;
+          comp = old; // drawn scaled for now
+        } else if (stable && idx.every((i) => loaded[i]) && cw > 0 && ch > 0) {
+          made++;
           const c = document.createElement('canvas');
           c.width = cw;
           c.height = ch;
@@ -669,8 +713,10 @@ export class MosaicOverlay {
         } else {
           ctx.drawImage(comp.canvas, r[0] - vx, r[1] - vy, cw, ch);
         }
-      } else {
-        // not all loaded yet: the tiles directly, clipped to this map tile
+      } else if (this.drawFallback_(ctx, z, x, y, r, vx, vy)) {
+        deferred = true; // a neighbouring level's composites for now: this one comes later
+      } else if (inView || !deferred) {
+        // not all loaded yet (or not made yet): the tiles directly, clipped to this map tile
         ctx.save();
         ctx.beginPath();
         ctx.rect(r[0] - vx, r[1] - vy, cw, ch);
@@ -686,6 +732,48 @@ export class MosaicOverlay {
         drawn.push({ point: planned[i].m.entry.point, url: planned[i].url });
       }
     }
+    if (deferred) {
+      this.changed(); // the rest in the next frames
+    }
+  }
+
+  /**
+   * Draw map tile (z, x, y) at world rect `r` from the composites of the next finer level
+   * (all four children) or of the next coarser one (its quarter of the parent), scaled: what
+   * a zoom shows for the few frames until the tile's own composite is made.  They were made
+   * for the same place from plans of another level, so they may differ in a few specks.
+   * @param {CanvasRenderingContext2D} ctx
+   * @param {number} z
+   * @param {number} x
+   * @param {number} y
+   * @param {number[]} r
+   * @param {number} vx
+   * @param {number} vy
+   * @returns {boolean}  Something was drawn.
+   */
+  drawFallback_(ctx, z, x, y, r, vx, vy) {
+    const kids = [[0, 0], [1, 0], [0, 1], [1, 1]].map(([i, j]) =>
+      this.composites.get(`${z + 1}/${2 * x + i}/${2 * y + j}`));
+    ctx.globalAlpha = 1;
+    ctx.imageSmoothingEnabled = true;
+    const hw = (r[2] - r[0]) / 2;
+    const hh = (r[3] - r[1]) / 2;
+    if (kids.every(Boolean)) {
+      kids.forEach((c, k) => {
+        ctx.drawImage(/** @type {any} */ (c).canvas, r[0] - vx + (k % 2) * hw,
+          r[1] - vy + (k >> 1) * hh, hw, hh);
+      });
+      return true;
+    }
+    const parent = this.composites.get(`${z - 1}/${x >> 1}/${y >> 1}`);
+    if (!parent) {
+      return false;
+    }
+    const pw = parent.canvas.width / 2;
+    const ph = parent.canvas.height / 2;
+    ctx.drawImage(parent.canvas, (x & 1) * pw, (y & 1) * ph, pw, ph, r[0] - vx, r[1] - vy,
+      2 * hw, 2 * hh);
+    return true;
   }
 
   /**

@@ -23,6 +23,7 @@
  */
 import Layer from 'ol/layer/Layer.js';
 import { strokePath, drawDiamonds, DIAMOND, SELECTED } from './pathtrace.js';
+import { Retained } from './retained.js';
 
 /** Pixels the rigid tail's cached canvas extends past the view on each side (CSS px). */
 const TAIL_MARGIN = 400;
@@ -57,6 +58,10 @@ export class PathLayer {
     Object.assign(this.container.style, { position: 'absolute', width: '100%', height: '100%',
       pointerEvents: 'none' });
     this.container.appendChild(this.canvas);
+    /** Pans and zooms move the last picture while the path is unchanged (retained.js). */
+    this.retained = new Retained(this.canvas);
+    /** Revision: bumped by every change to what is drawn. */
+    this.rev = 0;
     this.layer = new Layer({
       render: /** @type {any} */ ((/** @type {any} */ fs) => this.render_(fs)),
       zIndex,
@@ -80,6 +85,7 @@ export class PathLayer {
 
   /** The path's coordinates changed in place: draw again on the next frame. */
   changed() {
+    this.rev++;
     this.layer.changed();
   }
 
@@ -89,7 +95,7 @@ export class PathLayer {
    */
   select(idx) {
     this.selected = idx;
-    this.layer.changed();
+    this.changed();
   }
 
   /**
@@ -103,12 +109,13 @@ export class PathLayer {
    */
   beginLive(lo, hi, tail) {
     this.live = { lo, hi, tail, cache: null };
+    this.rev++;
   }
 
   /** The drag ended: draw everything again. */
   endLive() {
     this.live = null;
-    this.layer.changed();
+    this.changed();
   }
 
   /**
@@ -222,24 +229,25 @@ export class PathLayer {
    * @returns {HTMLElement}
    */
   render_(fs) {
-    const pr = fs.pixelRatio;
-    const w = Math.round(fs.size[0] * pr);
-    const h = Math.round(fs.size[1] * pr);
-    const tf = fs.coordinateToPixelTransform;
-    const canvas = this.canvas;
-    if (canvas.width !== w || canvas.height !== h) {
-      canvas.width = w;
-      canvas.height = h;
-    }
-    const ctx = /** @type {CanvasRenderingContext2D} */ (canvas.getContext('2d'));
-    if (this.live && this.renderLive_(ctx, fs, w, h)) {
-      if (this.selected >= 0 && this.selected < this.n) {
-        drawDiamonds(ctx, this.flat, [this.selected], tf, pr, w, h, SELECTED);
+    if (this.live) {
+      const { ctx, w, h } = this.retained.plain(fs);
+      if (this.renderLive_(ctx, fs, w, h)) {
+        if (this.selected >= 0 && this.selected < this.n) {
+          drawDiamonds(ctx, this.flat, [this.selected], fs.coordinateToPixelTransform,
+            fs.pixelRatio, w, h, SELECTED);
+        }
+        return this.container;
       }
+    }
+    if (this.retained.reuse(fs, this.rev)) {
       return this.container;
     }
+    // drawn with a margin round the view, so that pans and zooms can move it (retained.js)
+    const { fs: g, ctx, w, h } = this.retained.begin(fs, this.rev);
+    const tf = g.coordinateToPixelTransform;
+    const pr = g.pixelRatio;
     this.drawnVertices = strokePath(ctx, this.flat, this.n, tf, pr, w, h);
-    this.drawnDiamonds = fs.viewState.resolution < this.diamondMaxResolution
+    this.drawnDiamonds = g.viewState.resolution < this.diamondMaxResolution
       ? drawDiamonds(ctx, this.flat, this.diamonds, tf, pr, w, h, DIAMOND) : 0;
     if (this.selected >= 0 && this.selected < this.n) {
       drawDiamonds(ctx, this.flat, [this.selected], tf, pr, w, h, SELECTED);
