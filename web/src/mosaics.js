@@ -505,15 +505,17 @@ export class MosaicOverlay {
    */
   render_(fs, target) {
     const res = fs.viewState.resolution;
-    if (this.retained.reuse(fs, this.rev)) {
+    if (this.dragged < 0 && this.retained.reuse(fs, this.rev)) {
       // nothing it shows changed and the view only moved: the last picture, moved
       this.lastResolution = res;
       this.renderPending = false;
       this.loading.job('mosaics', false);
       return this.lastEmpty ? (target ?? null) : this.container;
     }
-    // drawn with a margin round the view, so that pans and zooms can move it (retained.js)
-    const { fs: g, ctx } = this.retained.begin(fs, this.rev);
+    // drawn with a margin round the view, so that pans and zooms can move it (retained.js);
+    // not while a location is dragged (its mosaics move: every frame is drawn anyway)
+    const { fs: g, ctx } = this.dragged >= 0 ? { fs, ...this.retained.plain(fs) }
+      : this.retained.begin(fs, this.rev);
     const list = this.drawList_(g);
     const needed = new Set(list.map((t) => t.url));
     const stable = res === this.lastResolution;

@@ -186,7 +186,8 @@ export class Retained {
   }
 
   /**
-   * Use the canvas at the view's own size (no margin, no reuse) for a frame drawn otherwise.
+   * Use the canvas at the view's own size (no margin, no reuse), cleared, for a frame drawn
+   * otherwise.
    * @param {any} fs
    * @returns {{ctx: CanvasRenderingContext2D, w: number, h: number}}
    */
@@ -205,6 +206,7 @@ export class Retained {
     this.shown = { s: 1, tx: 0, ty: 0, m: 0, pr };
     const ctx = /** @type {CanvasRenderingContext2D} */ (c.getContext('2d'));
     ctx.setTransform(1, 0, 0, 1, 0, 0);
+    ctx.clearRect(0, 0, w, h);
     return { ctx, w, h };
   }
 
