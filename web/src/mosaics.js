@@ -22,6 +22,12 @@
  * has a state layer (`layerOf(point)`, not on the map) holding its visibility ("Show only"),
  * opacity (dragging), draw order (zIndex) and the 50 % limit (maxResolution), and a
  * {@link MovableTileGrid} whose `shift` is the mosaic's current place.
+ *
+ * Frame cost (`benchmarks/pan_fps.py`): planned tiles are drawn through per-map-tile
+ * composites (made at most COMPOSITES_PER_FRAME a frame, a neighbouring level's shown
+ * meanwhile); the canvas is drawn with a margin and, while nothing it shows changed
+ * ({@link MosaicOverlay#rev}), pans and zooms only move it (retained.js); tiles are fetched
+ * and decoded off the main thread (`createImageBitmap`).
  */
 import Layer from 'ol/layer/Layer.js';
 import TileGrid from 'ol/tilegrid/TileGrid.js';
