@@ -318,3 +318,39 @@ def test_dragged_mosaic_uncovers_what_it_hid(browser, overlap):
         assert not mp.errors, mp.errors
     finally:
         ctx.close()
+
+
+def test_a_pan_moves_the_last_picture_which_matches_a_redraw(browser, overlap):
+    """Over the overlapping mosaics, a pan within the margin draws neither the mosaics nor the
+    traverse again (web/src/retained.js: their canvases are moved by a CSS transform), and
+    what the screen shows then is what drawing them again shows."""
+    ctx, mp, _ = _open(browser, overlap["base"])
+    try:
+        mp.set_view(overlap["centre"], 400)
+        # the map's own pixels only: controls (overview, scale bar) hidden
+        mp.js("(document.querySelectorAll('#map .ol-overlaycontainer-stopevent')"
+              ".forEach(e => { e.style.visibility = 'hidden'; }), true)")
+        before = _picture(mp)
+        counts = "[rm.mosaics.retained.redrawn, rm.traverse.path.retained.redrawn]"
+        drawn0 = mp.js(counts)
+        reused0 = mp.js("rm.mosaics.retained.reused")
+        # 37 px east and 23 px south, whole pixels as a mouse drag moves the view
+        mp.js("""(rm.view.setCenter([rm.view.getCenter()[0] + 37 * rm.view.getResolution(),
+                                     rm.view.getCenter()[1] - 23 * rm.view.getResolution()]),
+                 true)""")
+        moved = _picture(mp)
+        assert mp.js(counts) == drawn0, "a pan within the margin draws nothing again"
+        assert mp.js("rm.mosaics.retained.reused") > reused0
+        assert mp.js("rm.mosaics.canvas.style.transform") == "translate(-37px, -23px)"
+        # the moved picture is the old one shifted, where both show the same ground
+        h, w = before.shape[:2]
+        assert _differ(moved[: h - 23, : w - 37], before[23:, 37:]) < 0.001
+        # and it is what a redraw draws
+        mp.js("(rm.mosaics.changed(), rm.traverse.path.changed(), true)")
+        again = _picture(mp)
+        assert [b > a for a, b in zip(drawn0, mp.js(counts), strict=True)] == [True, True]
+        assert _differ(moved, again) < 0.001
+        assert (np.abs(moved - before).max(-1) > 8).mean() > 0.05, "the view did move"
+        assert not mp.errors, mp.errors
+    finally:
+        ctx.close()

@@ -529,9 +529,8 @@ export class MosaicOverlay {
     /** @type {{point: number, url: string}[]} */
     const drawn = [];
     const planned = list.filter((t) => t.planned);
-    if (planned.length) {
-      this.drawComposited_(ctx, g, planned, drawn, stable, /** @type {number[]} */ (fs.extent));
-    }
+    const more = planned.length > 0 && (this.drawComposited_(ctx, g, planned, drawn, stable,
+      /** @type {number[]} */ (fs.extent)) || !stable);
     for (const t of list) {
       if (!t.planned) {
         this.drawEntry_(ctx, g, t, null, drawn);
@@ -543,8 +542,10 @@ export class MosaicOverlay {
     this.renderPending = false;
     this.loading.job('mosaics', false);
     this.busy_();
-    if (!stable && planned.length) {
-      this.changed(); // composites are made once the resolution holds: the next frame
+    if (more) {
+      // composites are made once the resolution holds, a few a frame: the next frames (the
+      // view counts as loading until they are done)
+      this.changed();
     }
     this.lastEmpty = !list.length;
     // The mosaics get a canvas of their own above the basemap layers' shared canvas; the
@@ -645,6 +646,7 @@ export class MosaicOverlay {
    * @param {number[]} view  The view's own extent (`fs` has it grown by the margin): at most
    *   COMPOSITES_PER_FRAME composites are made a frame, those in view first; the rest are
    *   drawn scaled or directly in view, left out in the margin, and made in later frames.
+   * @returns {boolean}  Some composites are still to be made (draw again next frame).
    */
   drawComposited_(ctx, fs, planned, drawn, stable, view) {
     const ext = /** @type {number[]} */ (fs.extent);
@@ -740,9 +742,7 @@ export class MosaicOverlay {
         drawn.push({ point: planned[i].m.entry.point, url: planned[i].url });
       }
     }
-    if (deferred) {
-      this.changed(); // the rest in the next frames
-    }
+    return deferred;
   }
 
   /**
