@@ -354,3 +354,57 @@ def test_a_pan_moves_the_last_picture_which_matches_a_redraw(browser, overlap):
         assert not mp.errors, mp.errors
     finally:
         ctx.close()
+
+
+def _same_within_a_pixel(a: np.ndarray, b: np.ndarray) -> float:
+    """Share of pixels of ``a`` with no pixel of ``b`` within one pixel (3 x 3) that matches
+    (every channel within 8)."""
+    h, w = a.shape[:2]
+    best = np.full((h - 2, w - 2), 255, np.int16)
+    for dy in (0, 1, 2):
+        for dx in (0, 1, 2):
+            d = np.abs(a[1:-1, 1:-1] - b[dy:dy + h - 2, dx:dx + w - 2]).max(-1)
+            best = np.minimum(best, d)
+    return float((best > 8).mean())
+
+
+def test_mosaics_moved_by_a_drag_are_drawn_where_they_are(browser, overlap):
+    """While a location is dragged, the mosaics the fabric stretch moves are drawn from
+    per-mosaic sprites moved to their current places (mosaics.js drawSprites_): the picture
+    is the one drawing their tiles one by one gives, to within a pixel."""
+    ctx, mp, _ = _open(browser, overlap["base"])
+    try:
+        mp.set_view(overlap["centre"], 100)
+        mp.js("(document.querySelectorAll('#map .ol-overlaycontainer-stopevent')"
+              ".forEach(e => { e.style.visibility = 'hidden'; }), true)")
+        pts = overlap["points"]
+        shift = "arg.map(q => rm.mosaics.byPoint.get(q).grid.shift)"
+        before = np.array(mp.js(shift, pts))
+        # the first location with a mosaic dragged 6 m east, 4 m north: the others between
+        # its corrected neighbours follow it
+        p = pts[0]
+        start = mp.js("rm.traverse.position(arg)", p)
+        mp.js("(rm.select(arg), rm.rebender.begin(arg), rm.mosaics.dragging(arg, true), true)", p)
+        mp.js("(rm.rebender.moveTo(arg[0] + 3, arg[1] + 2), true)", start)
+        mp.settle(200)  # the sprites are made here ...
+        made = mp.js("rm.mosaics.retained.redrawn")
+        mp.js("(rm.rebender.moveTo(arg[0] + 6, arg[1] + 4), true)", start)
+        mp.settle(200)  # ... and moved here
+        assert mp.js("rm.mosaics.retained.redrawn") == made  # drawn without a margin
+        after = np.array(mp.js(shift, pts))
+        moved = np.hypot(*(after - before).T) > 0.2
+        assert moved[1:].sum() >= 3, "other mosaics move with the dragged location"
+        assert mp.js("rm.mosaics.sprites.size") >= 3
+        sprites = _picture(mp)
+        mp.js("(rm.mosaics.sprited = false, rm.mosaics.changed(), true)")
+        direct = _picture(mp)
+        assert mp.js("rm.mosaics.drawn.length") > 0
+        assert _same_within_a_pixel(sprites, direct) < 0.001
+        assert _same_within_a_pixel(direct, sprites) < 0.001
+        mp.js("(rm.mosaics.sprited = true, rm.rebender.cancel(), rm.mosaics.dragging(-1, false),"
+              " rm.select(-1), true)")
+        mp.settle()
+        assert mp.js("rm.mosaics.sprites.size") == 0
+        assert not mp.errors, mp.errors
+    finally:
+        ctx.close()

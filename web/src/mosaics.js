@@ -50,6 +50,8 @@ export const MOSAICS_Z = 1000;
 const COMPOSITES = 160;
 /** Composites made in one frame (each draws all the mosaic tiles planned in its map tile). */
 const COMPOSITES_PER_FRAME = 8;
+/** Sprites made in one frame while a location is dragged (each draws one mosaic's tiles). */
+const SPRITES_PER_FRAME = 48;
 /** Decoded tile images kept (256 KB each at 256 px). */
 export const IMAGE_CACHE = 600;
 /** Coarser loaded levels tried while a tile loads (no downloads). */
@@ -178,6 +180,12 @@ export class MosaicOverlay {
      *   Composited map tiles
      *   (overlay grid "z/x/y"), least recently used first; see drawComposited_. */
     this.composites = new Map();
+    /** @type {Map<number, {key: string, res: number, pr: number, rect: number[],
+     *   shift: number[], canvas: HTMLCanvasElement}>} Per-mosaic pictures of its planned
+     *   tiles while a location is dragged; see drawSprites_. */
+    this.sprites = new Map();
+    /** Sprites while dragging (false: the planned tiles drawn directly; tests compare). */
+    this.sprited = true;
     /** Resolution of the last frame: composites are made only while it holds still. */
     this.lastResolution = NaN;
     /** @type {Map<string, TileImage>} url -> image, least recently used first. */
@@ -318,6 +326,7 @@ export class MosaicOverlay {
    */
   dragging(idx, on) {
     this.dragged = on ? idx : -1;
+    this.sprites.clear();
     this.update();
   }
 
@@ -529,8 +538,13 @@ export class MosaicOverlay {
     /** @type {{point: number, url: string}[]} */
     const drawn = [];
     const planned = list.filter((t) => t.planned);
-    const more = planned.length > 0 && (this.drawComposited_(ctx, g, planned, drawn, stable,
-      /** @type {number[]} */ (fs.extent)) || !stable);
+    // while a location is dragged the mosaics move every frame: per-mosaic sprites, moved;
+    // else per-map-tile composites
+    const more = planned.length > 0 && (this.dragged >= 0 && this.sprited
+      ? this.drawSprites_(ctx, g, planned, drawn)
+      : this.dragged >= 0 ? this.drawDirect_(ctx, g, planned, drawn)
+      : this.drawComposited_(ctx, g, planned, drawn, stable,
+        /** @type {number[]} */ (fs.extent)) || !stable);
     for (const t of list) {
       if (!t.planned) {
         this.drawEntry_(ctx, g, t, null, drawn);
@@ -743,6 +757,92 @@ export class MosaicOverlay {
       }
     }
     return deferred;
+  }
+
+  /**
+   * Draw the planned tiles while a location is dragged.  Fabric stretch moves every mosaic
+   * between the dragged location's corrected neighbours a little each frame, each by a
+   * translation of its own, so per-map-tile composites would be stale every frame.  Instead
+   * each mosaic's planned tiles in view are drawn once into a canvas of its own (a sprite,
+   * at most SPRITES_PER_FRAME a frame; the others directly meanwhile) and blitted, bottom
+   * first, at the mosaic's current place.
+   * @param {CanvasRenderingContext2D} ctx
+   * @param {import('ol/Map.js').FrameState} fs
+   * @param {DrawEntry[]} planned  In stack order (a mosaic's entries are consecutive).
+   * @param {{point: number, url: string}[]} drawn
+   * @returns {boolean}  Some sprites are still to be made.
+   */
+  drawSprites_(ctx, fs, planned, drawn) {
+    const [vx, vy] = this.viewOrigin_(fs);
+    const res = fs.viewState.resolution;
+    const pr = fs.pixelRatio;
+    const k = pr / res;
+    let made = 0;
+    let more = false;
+    for (let a = 0; a < planned.length;) {
+      const m = planned[a].m;
+      let b = a;
+      while (b < planned.length && planned[b].m === m) {
+        b++;
+      }
+      const group = planned.slice(a, b);
+      a = b;
+      const key = group.map((t) => t.url).join(';');
+      const [sx, sy] = m.grid.shift;
+      let sp = this.sprites.get(m.entry.point);
+      if (!sp || sp.key !== key || sp.res !== res || sp.pr !== pr) {
+        sp = undefined;
+        const loaded = group.every((t) => this.image_(t.url).state === 'loaded');
+        if (loaded && made < SPRITES_PER_FRAME) {
+          made++;
+          const info = m.entry.info;
+          const bx = group.map((t) => mosaicTileBounds(info, sx, sy, t.z, t.x, t.y));
+          const rect = this.worldRect_(fs, [Math.min(...bx.map((q) => q[0])),
+            Math.min(...bx.map((q) => q[1])), Math.max(...bx.map((q) => q[2])),
+            Math.max(...bx.map((q) => q[3]))]);
+          const c = document.createElement('canvas');
+          c.width = Math.max(1, rect[2] - rect[0]);
+          c.height = Math.max(1, rect[3] - rect[1]);
+          const cctx = /** @type {CanvasRenderingContext2D} */ (c.getContext('2d'));
+          for (const t of group) {
+            this.drawEntry_(cctx, fs, t, rect, null);
+          }
+          sp = { key, res, pr, rect, shift: [sx, sy], canvas: c };
+          this.sprites.set(m.entry.point, sp);
+        } else {
+          more = more || loaded;
+        }
+      }
+      if (sp) {
+        ctx.globalAlpha = m.layer.getOpacity();
+        ctx.drawImage(sp.canvas, sp.rect[0] + Math.round((sx - sp.shift[0]) * k) - vx,
+          sp.rect[1] - Math.round((sy - sp.shift[1]) * k) - vy);
+        for (const t of group) {
+          drawn.push({ point: m.entry.point, url: t.url });
+        }
+      } else {
+        for (const t of group) {
+          this.drawEntry_(ctx, fs, t, [vx, vy], drawn);
+        }
+      }
+    }
+    ctx.globalAlpha = 1;
+    return more;
+  }
+
+  /**
+   * The planned tiles drawn one by one (the reference for the sprites).
+   * @param {CanvasRenderingContext2D} ctx
+   * @param {import('ol/Map.js').FrameState} fs
+   * @param {DrawEntry[]} planned
+   * @param {{point: number, url: string}[]} drawn
+   * @returns {boolean}  Always false: nothing is left for later frames.
+   */
+  drawDirect_(ctx, fs, planned, drawn) {
+    for (const t of planned) {
+      this.drawEntry_(ctx, fs, t, null, drawn);
+    }
+    return false;
   }
 
   /**
