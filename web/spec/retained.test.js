@@ -71,6 +71,25 @@ test('during a zoom animation the picture is scaled so every point stays in plac
   assert.equal(retainedTransform(drawn, frame({ res: 0.25, moving: false })), null);
 });
 
+test('a picture whose margin was left empty is not panned, but still zooms in place', () => {
+  const d = { ...drawn, m: 0, box: M };
+  assert.deepEqual(retainedTransform(d, frame({ moving: false })), { s: 1, tx: 0, ty: 0 });
+  assert.equal(retainedTransform(d, frame({ cx: 100 + 0.5 })), null);
+  const f = frame({ res: 0.25, cx: 101, cy: 49 });
+  const t = retainedTransform(d, f);
+  assert.ok(t);
+  for (const [x, y] of [[100, 50], [0, 0], [230, -80]]) {
+    // canvas pixel of the point: its box starts `box` pixels off the view
+    const qx = (x - d.cx) / d.res + d.w / 2 + M;
+    const qy = (d.cy - y) / d.res + d.h / 2 + M;
+    const [c, e] = belongs(f, x, y);
+    assert.ok(Math.abs(-M + t.tx + t.s * qx - c) < 1e-9 && Math.abs(-M + t.ty + t.s * qy - e) < 1e-9);
+  }
+  // zoomed out, the drawn view part no longer covers the view
+  assert.equal(retainedTransform(d, frame({ res: 0.6 })), null);
+  assert.ok(retainedTransform(d, frame({ res: 0.6, partial: true })));
+});
+
 test('Retained draws with a margin and reuses by a CSS transform', () => {
   const ctx = { setTransform() {}, clearRect() {} };
   const canvas = { width: 0, height: 0, style: /** @type {any} */ ({}), getContext: () => ctx };

@@ -50,6 +50,8 @@ export const MOSAICS_Z = 1000;
 const COMPOSITES = 160;
 /** Composites made in one frame (each draws all the mosaic tiles planned in its map tile). */
 const COMPOSITES_PER_FRAME = 8;
+/** The margin is drawn once the zoom has not changed for this long (ms). */
+const ZOOM_SETTLE_MS = 300;
 /** Sprites made in one frame while a location is dragged (each draws one mosaic's tiles). */
 const SPRITES_PER_FRAME = 48;
 /** Decoded tile images kept (256 KB each at 256 px). */
@@ -220,6 +222,10 @@ export class MosaicOverlay {
     this.retained = new Retained(this.canvas, { partial: true });
     /** Revision: bumped by every change to what is drawn ({@link changed}). */
     this.rev = 0;
+    /** When the resolution last changed (performance.now()). */
+    this.lastZoomAt = -Infinity;
+    /** Timer that fills the margin once a zoom settles (0: none). */
+    this.settleTimer = 0;
     /** The last frame drew nothing (returned the layers' shared canvas). */
     this.lastEmpty = true;
     /** The one layer that draws every mosaic. */
@@ -234,6 +240,9 @@ export class MosaicOverlay {
     // a moved view is "loading" until its frame is drawn (tests wait for the tiles it needs)
     const view = map.getView();
     view.on(['change:center', 'change:resolution'], () => this.viewChanged_());
+    view.on('change:resolution', () => {
+      this.lastZoomAt = performance.now();
+    });
     map.on('postrender', () => {
       if (this.drawn.length && !this.layer.isVisible()) {
         this.drawn = []; // out of range: nothing drawn
@@ -381,10 +390,11 @@ export class MosaicOverlay {
   /**
    * What to draw in a frame, bottom first.
    * @param {import('ol/Map.js').FrameState} fs
+   * @param {number[]} [content]  The extent to fill (default the frame's).
    * @returns {DrawEntry[]}
    */
-  drawList_(fs) {
-    const ext = fs.extent;
+  drawList_(fs, content = fs.extent) {
+    const ext = content;
     if (!ext || !this.tview.data) {
       return [];
     }
@@ -528,10 +538,20 @@ export class MosaicOverlay {
       return this.lastEmpty ? (target ?? null) : this.container;
     }
     // drawn with a margin round the view, so that pans and zooms can move it (retained.js);
-    // not while a location is dragged (its mosaics move: every frame is drawn anyway)
+    // not while a location is dragged (its mosaics move: every frame is drawn anyway), and
+    // the margin left empty while the zoom changes (each zoom step would load and compose
+    // it for nothing): it is filled ZOOM_SETTLE_MS after the last step
+    const zooming = performance.now() - this.lastZoomAt < ZOOM_SETTLE_MS;
     const { fs: g, ctx } = this.dragged >= 0 ? { fs, ...this.retained.plain(fs) }
-      : this.retained.begin(fs, this.rev);
-    const list = this.drawList_(g);
+      : this.retained.begin(fs, this.rev, !zooming);
+    const content = /** @type {number[]} */ (zooming ? fs.extent : g.extent);
+    if (zooming && !this.settleTimer) {
+      this.settleTimer = setTimeout(() => {
+        this.settleTimer = 0;
+        this.changed();
+      }, ZOOM_SETTLE_MS + 20);
+    }
+    const list = this.drawList_(g, content);
     const needed = new Set(list.map((t) => t.url));
     const stable = res === this.lastResolution;
     this.lastResolution = res;
@@ -544,7 +564,7 @@ export class MosaicOverlay {
       ? this.drawSprites_(ctx, g, planned, drawn)
       : this.dragged >= 0 ? this.drawDirect_(ctx, g, planned, drawn)
       : this.drawComposited_(ctx, g, planned, drawn, stable,
-        /** @type {number[]} */ (fs.extent)) || !stable);
+        /** @type {number[]} */ (fs.extent), content) || !stable);
     for (const t of list) {
       if (!t.planned) {
         this.drawEntry_(ctx, g, t, null, drawn);
@@ -660,10 +680,11 @@ export class MosaicOverlay {
    * @param {number[]} view  The view's own extent (`fs` has it grown by the margin): at most
    *   COMPOSITES_PER_FRAME composites are made a frame, those in view first; the rest are
    *   drawn scaled or directly in view, left out in the margin, and made in later frames.
+   * @param {number[]} [content]  The extent to fill (default the frame's).
    * @returns {boolean}  Some composites are still to be made (draw again next frame).
    */
-  drawComposited_(ctx, fs, planned, drawn, stable, view) {
-    const ext = /** @type {number[]} */ (fs.extent);
+  drawComposited_(ctx, fs, planned, drawn, stable, view, content = fs.extent) {
+    const ext = /** @type {number[]} */ (content);
     const grid = this.plans.grid;
     const gz = gridZ(grid, fs.viewState.resolution);
     const [vx, vy] = this.viewOrigin_(fs);

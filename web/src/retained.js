@@ -38,7 +38,9 @@ const INTERACTING = 1;
  * @property {number} w     View size, CSS pixels.
  * @property {number} h
  * @property {number} pr    Pixel ratio.
- * @property {number} m     Margin, CSS pixels.
+ * @property {number} m     Margin drawn, CSS pixels.
+ * @property {number} [box] Margin of the canvas (default `m`): more than `m` when only the
+ *   view was filled.
  */
 
 /**
@@ -74,10 +76,12 @@ export function retainedTransform(d, f) {
   if (!f.moving) {
     return null;
   }
-  const tx = (1 - s) * (d.w / 2 + d.m) + dx;
-  const ty = (1 - s) * (d.h / 2 + d.m) + dy;
-  const x0 = -d.m + tx;
-  const y0 = -d.m + ty;
+  const b = d.box ?? d.m;
+  const tx = (1 - s) * (d.w / 2 + b) + dx;
+  const ty = (1 - s) * (d.h / 2 + b) + dy;
+  // the drawn part, [-m, size + m] before the transform, after it
+  const x0 = -b + tx + s * (b - d.m);
+  const y0 = -b + ty + s * (b - d.m);
   const x1 = x0 + s * (d.w + 2 * d.m);
   const y1 = y0 + s * (d.h + 2 * d.m);
   return f.partial || (x0 <= 0 && y0 <= 0 && x1 >= f.w && y1 >= f.h) ? { s, tx, ty } : null;
@@ -152,10 +156,12 @@ export class Retained {
    * coordinate-to-pixel transform shifted by it).
    * @param {any} fs
    * @param {number} rev
+   * @param {boolean} [full]  False: the caller fills only the view (the margin stays empty,
+   *   so the picture is not moved by pans; zooms may still scale it).
    * @returns {{fs: any, ctx: CanvasRenderingContext2D, w: number, h: number}}  w, h: device
    *   pixels of the canvas.
    */
-  begin(fs, rev) {
+  begin(fs, rev, full = true) {
     const m = this.margin;
     const pr = fs.pixelRatio;
     const res = fs.viewState.resolution;
@@ -180,7 +186,8 @@ export class Retained {
       coordinateToPixelTransform: [tf[0], tf[1], tf[2], tf[3], tf[4] + m, tf[5] + m] };
     const f = this.frame_(fs, rev);
     this.shown = { s: 1, tx: 0, ty: 0, m, pr };
-    this.drawn = { rev, cx: f.cx, cy: f.cy, res: f.res, rot: f.rot, w: f.w, h: f.h, pr, m };
+    this.drawn = { rev, cx: f.cx, cy: f.cy, res: f.res, rot: f.rot, w: f.w, h: f.h, pr,
+      m: full ? m : 0, box: m };
     this.redrawn++;
     return { fs: grown, ctx, w, h };
   }
