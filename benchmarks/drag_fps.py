@@ -11,7 +11,9 @@ Target: at least 60 frames per second.
     .venv/bin/python benchmarks/drag_fps.py [--data benchmarks/out/long] [--seconds 4]
 
 The site is built on first use (``rovermap demo --long --no-navcam --no-serve``, minutes).
-The drag is dropped and then undone, so the site is left as it was.
+The drag is dropped and then undone, so the site is left as it was.  On a ``--dense`` site
+(``--data DIR`` of ``rovermap demo --dense``) the middle location is in the dense campaign and
+the mosaics of the 300+ locations around it move with the drag (issue 5).
 """
 
 from __future__ import annotations

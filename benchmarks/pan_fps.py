@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import itertools
 import json
+import statistics
 import sys
 from pathlib import Path
 
@@ -129,9 +130,14 @@ def main() -> int:
     with served_page(a.data) as (browser, page):
         box = page.locator("#map").bounding_box()
         places = []
-        if plan.get("dense_box"):
-            b = plan["dense_box"]
-            places.append(("dense", [(b[0] + b[2]) / 2, (b[1] + b[3]) / 2]))
+        dense = [e["point"] for e in plan["locations"] if e.get("dense")]
+        if dense:
+            # the median of the campaign's locations: the most mosaics in one view (the box's
+            # centre is on the crater's rim, half of it inside the keep-out)
+            xy = page.evaluate("(ps) => ps.map((p) => window.rovermap.traverse.position(p))",
+                               dense)
+            places.append(("dense", [statistics.median(v[0] for v in xy),
+                                     statistics.median(v[1] for v in xy)]))
         # the Navcam location farthest from any other: one mosaic in view
         lone, gap = page.evaluate(LONE, [e["point"] for e in plan["locations"]])
         places.append(("lone", page.evaluate(
