@@ -47,7 +47,7 @@ const INTERACTING = 1;
  * How to show a picture drawn for `d` in the frame (`c`, `r`, ...), or null when it must be
  * drawn again: something it shows changed (`rev`), the rotation, size or pixel ratio
  * changed, it no longer covers the view, or its scale changed while neither animating nor
- * interacting (a zoom that ended is drawn sharp).  `snap`: translations are rounded to whole
+ * interacting (a zoom that ended is drawn sharp).  Translations are rounded to whole
  * device pixels; when not moving (`moving` false) an offset that is not whole is drawn again.
  * @param {Drawn | null} d
  * @param {{rev: number, cx: number, cy: number, res: number, rot: number, w: number,
