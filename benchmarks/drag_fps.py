@@ -45,36 +45,22 @@ RECORDER = """() => {
   const loop = (t) => { if (window.__rec) { window.__frames.push(t);
     requestAnimationFrame(loop); } };
   requestAnimationFrame(loop);
-  // time the fabric re-bends
-  const rb = window.rovermap.rebender;
-  window.__bend = [];
-  if (!rb.__timed) {
-    const orig = rb.moveTo.bind(rb);
-    rb.moveTo = (x, y) => { const t0 = performance.now(); orig(x, y);
-      window.__bend.push(performance.now() - t0); };
-    rb.__timed = true;
-  }
-  // time the redraw bookkeeping (TraverseView.refresh) within the re-bend
-  const tv = window.rovermap.traverse;
-  window.__refresh = [];
-  if (!tv.__timed) {
-    const orig = tv.refresh.bind(tv);
-    tv.refresh = (lo, hi) => { const t0 = performance.now(); orig(lo, hi);
-      window.__refresh.push(performance.now() - t0); };
-    tv.__timed = true;
-  }
+  // time each call of obj[name] into window[out] (wrapped once per page)
+  const timed = (obj, name, out) => {
+    window[out] = [];
+    const flag = `__timed_${name}`;
+    if (obj[flag]) return;
+    const orig = obj[name].bind(obj);
+    obj[name] = (...args) => { const t0 = performance.now(); const r = orig(...args);
+      window[out].push(performance.now() - t0); return r; };
+    obj[flag] = true;
+  };
+  const rm = window.rovermap;
+  timed(rm.rebender, 'moveTo', '__bend');      // the fabric re-bends
+  timed(rm.traverse, 'refresh', '__refresh');  // redraw bookkeeping within the re-bend
+  timed(rm.map, 'renderFrame_', '__render');   // OpenLayers' frame rendering (all layers)
   // basemap frames kept (canvas untouched) and drawn, web/src/still.js
-  const bm = window.rovermap.basemaps;
-  window.__still = [bm.kept, bm.drawn];
-  // time OpenLayers' frame rendering (all layers)
-  const map = window.rovermap.map;
-  window.__render = [];
-  if (!map.__timed) {
-    const orig = map.renderFrame_.bind(map);
-    map.renderFrame_ = (t) => { const t0 = performance.now(); orig(t);
-      window.__render.push(performance.now() - t0); };
-    map.__timed = true;
-  }
+  window.__still = [rm.basemaps.kept, rm.basemaps.drawn];
 }"""
 STOP = ("() => { window.__rec = false; const bm = window.rovermap.basemaps; "
         "return [window.__frames, window.__bend, window.__render, window.__refresh, "
