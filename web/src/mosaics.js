@@ -206,20 +206,11 @@ export class MosaicOverlay {
         this.busy_();
         this.changed();
       });
-    this.canvas = document.createElement('canvas');
-    this.canvas.className = 'rm-mosaics';
-    Object.assign(this.canvas.style, { position: 'absolute', left: '0', top: '0',
-      width: '100%', height: '100%', pointerEvents: 'none' });
-    // A container of its own class: OpenLayers lets a layer draw into the previous layer's
-    // container only when the class names match, so the traverse and places layers above
-    // start their own canvas instead of drawing into the mosaics'.
-    this.container = document.createElement('div');
-    this.container.className = 'rm-mosaics-layer';
-    Object.assign(this.container.style, { position: 'absolute', width: '100%', height: '100%',
-      pointerEvents: 'none' });
-    this.container.appendChild(this.canvas);
-    /** Pans and zooms move the last picture while nothing in it changed (retained.js). */
-    this.retained = new Retained(this.canvas, { partial: true });
+    /** Pans and zooms move the last picture while nothing in it changed (retained.js); the
+     *  container's own class keeps the traverse and places layers above off its canvas. */
+    this.retained = Retained.forLayer('rm-mosaics-layer', 'rm-mosaics', { partial: true });
+    this.canvas = this.retained.canvas;
+    this.container = /** @type {HTMLElement} */ (this.retained.container);
     /** Revision: bumped by every change to what is drawn ({@link changed}). */
     this.rev = 0;
     /** When the resolution last changed (performance.now()). */
@@ -239,9 +230,10 @@ export class MosaicOverlay {
     map.addLayer(this.layer);
     // a moved view is "loading" until its frame is drawn (tests wait for the tiles it needs)
     const view = map.getView();
-    view.on(['change:center', 'change:resolution'], () => this.viewChanged_());
+    view.on('change:center', () => this.viewChanged_());
     view.on('change:resolution', () => {
       this.lastZoomAt = performance.now();
+      this.viewChanged_();
     });
     map.on('postrender', () => {
       if (this.drawn.length && !this.layer.isVisible()) {
@@ -390,11 +382,10 @@ export class MosaicOverlay {
   /**
    * What to draw in a frame, bottom first.
    * @param {import('ol/Map.js').FrameState} fs
-   * @param {number[]} [content]  The extent to fill (default the frame's).
+   * @param {number[]} [ext]  The extent to fill (default the frame's).
    * @returns {DrawEntry[]}
    */
-  drawList_(fs, content = fs.extent) {
-    const ext = content;
+  drawList_(fs, ext = fs.extent) {
     if (!ext || !this.tview.data) {
       return [];
     }
@@ -558,15 +549,18 @@ export class MosaicOverlay {
     /** @type {{point: number, url: string}[]} */
     const drawn = [];
     const planned = list.filter((t) => t.planned);
-    // while a location is dragged the mosaics move every frame: per-mosaic sprites, moved;
-    // else per-map-tile composites
-    const more = planned.length > 0 && (this.dragged >= 0 && this.sprited
-      ? this.drawSprites_(ctx, g, planned, drawn)
-      : this.dragged >= 0 ? this.drawDirect_(ctx, g, planned, drawn)
-      : this.drawComposited_(ctx, g, planned, drawn, stable,
-        /** @type {number[]} */ (fs.extent), content) || !stable);
+    // while a location is dragged the mosaics move every frame: per-mosaic sprites, moved
+    // (or, for the tests' reference, the tiles one by one); else per-map-tile composites
+    const oneByOne = this.dragged >= 0 && !this.sprited;
+    let more = false;
+    if (planned.length && this.dragged >= 0) {
+      more = !oneByOne && this.drawSprites_(ctx, g, planned, drawn);
+    } else if (planned.length) {
+      more = this.drawComposited_(ctx, g, planned, drawn, stable,
+        /** @type {number[]} */ (fs.extent), content) || !stable;
+    }
     for (const t of list) {
-      if (!t.planned) {
+      if (!t.planned || oneByOne) {
         this.drawEntry_(ctx, g, t, null, drawn);
       }
     }
@@ -680,11 +674,10 @@ export class MosaicOverlay {
    * @param {number[]} view  The view's own extent (`fs` has it grown by the margin): at most
    *   COMPOSITES_PER_FRAME composites are made a frame, those in view first; the rest are
    *   drawn scaled or directly in view, left out in the margin, and made in later frames.
-   * @param {number[]} [content]  The extent to fill (default the frame's).
+   * @param {number[]} ext  The extent to fill: the frame's, or only the view while zooming.
    * @returns {boolean}  Some composites are still to be made (draw again next frame).
    */
-  drawComposited_(ctx, fs, planned, drawn, stable, view, content = fs.extent) {
-    const ext = /** @type {number[]} */ (content);
+  drawComposited_(ctx, fs, planned, drawn, stable, view, ext) {
     const grid = this.plans.grid;
     const gz = gridZ(grid, fs.viewState.resolution);
     const [vx, vy] = this.viewOrigin_(fs);
@@ -733,14 +726,8 @@ export class MosaicOverlay {
           comp = old; // drawn scaled for now
         } else if (stable && idx.every((i) => loaded[i]) && cw > 0 && ch > 0) {
           made++;
-          const c = document.createElement('canvas');
-          c.width = cw;
-          c.height = ch;
-          const cctx = /** @type {CanvasRenderingContext2D} */ (c.getContext('2d'));
-          for (const i of idx) {
-            this.drawEntry_(cctx, fs, planned[i], r, null);
-          }
-          comp = { ckey, res, pr: fs.pixelRatio, canvas: c };
+          comp = { ckey, res, pr: fs.pixelRatio,
+            canvas: this.paint_(fs, idx.map((i) => planned[i]), r) };
           this.composites.set(tkey, comp);
           if (this.composites.size > COMPOSITES) {
             this.composites.delete(/** @type {string} */ (this.composites.keys().next().value));
@@ -821,14 +808,7 @@ export class MosaicOverlay {
           const rect = this.worldRect_(fs, [Math.min(...bx.map((q) => q[0])),
             Math.min(...bx.map((q) => q[1])), Math.max(...bx.map((q) => q[2])),
             Math.max(...bx.map((q) => q[3]))]);
-          const c = document.createElement('canvas');
-          c.width = Math.max(1, rect[2] - rect[0]);
-          c.height = Math.max(1, rect[3] - rect[1]);
-          const cctx = /** @type {CanvasRenderingContext2D} */ (c.getContext('2d'));
-          for (const t of group) {
-            this.drawEntry_(cctx, fs, t, rect, null);
-          }
-          sp = { key, res, pr, rect, shift: [sx, sy], canvas: c };
+          sp = { key, res, pr, rect, shift: [sx, sy], canvas: this.paint_(fs, group, rect) };
           this.sprites.set(m.entry.point, sp);
         } else {
           more = more || loaded;
@@ -852,18 +832,22 @@ export class MosaicOverlay {
   }
 
   /**
-   * The planned tiles drawn one by one (the reference for the sprites).
-   * @param {CanvasRenderingContext2D} ctx
+   * A canvas covering world-pixel rect `r` (worldRect_) with `entries` drawn on it, bottom
+   * first: a composite or a sprite.
    * @param {import('ol/Map.js').FrameState} fs
-   * @param {DrawEntry[]} planned
-   * @param {{point: number, url: string}[]} drawn
-   * @returns {boolean}  Always false: nothing is left for later frames.
+   * @param {DrawEntry[]} entries  All loaded.
+   * @param {number[]} r
+   * @returns {HTMLCanvasElement}
    */
-  drawDirect_(ctx, fs, planned, drawn) {
-    for (const t of planned) {
-      this.drawEntry_(ctx, fs, t, null, drawn);
+  paint_(fs, entries, r) {
+    const c = document.createElement('canvas');
+    c.width = Math.max(1, r[2] - r[0]);
+    c.height = Math.max(1, r[3] - r[1]);
+    const ctx = /** @type {CanvasRenderingContext2D} */ (c.getContext('2d'));
+    for (const t of entries) {
+      this.drawEntry_(ctx, fs, t, r, null);
     }
-    return false;
+    return c;
   }
 
   /**

@@ -49,17 +49,9 @@ export class PathLayer {
     /** Vertices (per stroke) and diamonds drawn in the last frame (tests, benchmarks). */
     this.drawnVertices = 0;
     this.drawnDiamonds = 0;
-    this.canvas = document.createElement('canvas');
-    Object.assign(this.canvas.style, { position: 'absolute', left: '0', top: '0',
-      width: '100%', height: '100%', pointerEvents: 'none' });
-    // a class of its own: the layers above start their own canvas instead of drawing into it
-    this.container = document.createElement('div');
-    this.container.className = 'rm-path-layer';
-    Object.assign(this.container.style, { position: 'absolute', width: '100%', height: '100%',
-      pointerEvents: 'none' });
-    this.container.appendChild(this.canvas);
     /** Pans and zooms move the last picture while the path is unchanged (retained.js). */
-    this.retained = new Retained(this.canvas);
+    this.retained = Retained.forLayer('rm-path-layer');
+    this.container = /** @type {HTMLElement} */ (this.retained.container);
     /** Revision: bumped by every change to what is drawn. */
     this.rev = 0;
     this.layer = new Layer({
@@ -165,13 +157,12 @@ export class PathLayer {
 
   /**
    * A live frame from the caches: the static parts blitted, the rigid tail blitted at its
-   * offset, the changing range stroked.  False when the caches do not fit this frame (the
-   * view changed): then everything is drawn.
+   * offset, the changing range stroked; the caches are made again when the view changed or
+   * the tail slid past its margin.
    * @param {CanvasRenderingContext2D} ctx
    * @param {import('ol/Map.js').FrameState} fs
    * @param {number} w
    * @param {number} h
-   * @returns {boolean}
    */
   renderLive_(ctx, fs, w, h) {
     const live = /** @type {any} */ (this.live);
@@ -216,12 +207,12 @@ export class PathLayer {
       const m = TAIL_MARGIN * pr;
       if (Math.abs(dx) > m || Math.abs(dy) > m) {
         live.cache = null; // slid past its margin: make it again
-        return this.renderLive_(ctx, fs, w, h);
+        this.renderLive_(ctx, fs, w, h);
+        return;
       }
       ctx.drawImage(c.moving, Math.round(dx) - m, Math.round(dy) - m);
     }
     this.drawRange_(ctx, fs, lo, hi, w, h, tf);
-    return true;
   }
 
   /**
@@ -231,13 +222,9 @@ export class PathLayer {
   render_(fs) {
     if (this.live) {
       const { ctx, w, h } = this.retained.plain(fs);
-      if (this.renderLive_(ctx, fs, w, h)) {
-        if (this.selected >= 0 && this.selected < this.n) {
-          drawDiamonds(ctx, this.flat, [this.selected], fs.coordinateToPixelTransform,
-            fs.pixelRatio, w, h, SELECTED);
-        }
-        return this.container;
-      }
+      this.renderLive_(ctx, fs, w, h);
+      this.drawSelected_(ctx, fs, w, h);
+      return this.container;
     }
     if (this.retained.reuse(fs, this.rev)) {
       return this.container;
@@ -249,9 +236,21 @@ export class PathLayer {
     this.drawnVertices = strokePath(ctx, this.flat, this.n, tf, pr, w, h);
     this.drawnDiamonds = g.viewState.resolution < this.diamondMaxResolution
       ? drawDiamonds(ctx, this.flat, this.diamonds, tf, pr, w, h, DIAMOND) : 0;
-    if (this.selected >= 0 && this.selected < this.n) {
-      drawDiamonds(ctx, this.flat, [this.selected], tf, pr, w, h, SELECTED);
-    }
+    this.drawSelected_(ctx, g, w, h);
     return this.container;
+  }
+
+  /**
+   * The selected point's diamond, on top.
+   * @param {CanvasRenderingContext2D} ctx
+   * @param {import('ol/Map.js').FrameState} fs
+   * @param {number} w
+   * @param {number} h
+   */
+  drawSelected_(ctx, fs, w, h) {
+    if (this.selected >= 0 && this.selected < this.n) {
+      drawDiamonds(ctx, this.flat, [this.selected], fs.coordinateToPixelTransform,
+        fs.pixelRatio, w, h, SELECTED);
+    }
   }
 }

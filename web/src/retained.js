@@ -106,6 +106,33 @@ export class Retained {
     this.redrawn = 0;
     /** The transform shown now. */
     this.shown = { s: 1, tx: 0, ty: 0, m: 0, pr: 1 };
+    /** @type {HTMLElement | null} The layer's element holding the canvas ({@link forLayer}). */
+    this.container = null;
+  }
+
+  /**
+   * A canvas for a custom OpenLayers layer, in a container of its own class (OpenLayers lets
+   * a layer draw into the previous layer's container only when the class names match, so
+   * the layers above start their own canvas instead of drawing into this one), and its
+   * Retained.  The layer's render returns `container`.
+   * @param {string} containerClass
+   * @param {string} [canvasClass]
+   * @param {{margin?: number, partial?: boolean}} [options]  As the constructor's.
+   * @returns {Retained}
+   */
+  static forLayer(containerClass, canvasClass = '', options = {}) {
+    const canvas = document.createElement('canvas');
+    canvas.className = canvasClass;
+    Object.assign(canvas.style, { position: 'absolute', left: '0', top: '0', width: '100%',
+      height: '100%', pointerEvents: 'none' });
+    const container = document.createElement('div');
+    container.className = containerClass;
+    Object.assign(container.style, { position: 'absolute', width: '100%', height: '100%',
+      pointerEvents: 'none' });
+    container.appendChild(canvas);
+    const r = new Retained(canvas, options);
+    r.container = container;
+    return r;
   }
 
   /**
@@ -151,6 +178,33 @@ export class Retained {
   }
 
   /**
+   * Size the canvas to the view plus `m` CSS pixels each side, place it `m` pixels up and
+   * left of the view, untransformed, and clear it.
+   * @param {any} fs
+   * @param {number} m
+   * @returns {{ctx: CanvasRenderingContext2D, w: number, h: number}}  w, h: device pixels.
+   */
+  prepare_(fs, m) {
+    const pr = fs.pixelRatio;
+    const cw = fs.size[0] + 2 * m;
+    const ch = fs.size[1] + 2 * m;
+    const w = Math.round(cw * pr);
+    const h = Math.round(ch * pr);
+    const c = this.canvas;
+    if (c.width !== w || c.height !== h) {
+      c.width = w;
+      c.height = h;
+    }
+    Object.assign(c.style, { left: `${-m}px`, top: `${-m}px`, width: `${cw}px`,
+      height: `${ch}px`, transform: '', transformOrigin: '0 0' });
+    this.shown = { s: 1, tx: 0, ty: 0, m, pr };
+    const ctx = /** @type {CanvasRenderingContext2D} */ (c.getContext('2d'));
+    ctx.setTransform(1, 0, 0, 1, 0, 0);
+    ctx.clearRect(0, 0, w, h);
+    return { ctx, w, h };
+  }
+
+  /**
    * Prepare a new picture: the canvas is resized to the view plus the margin and cleared;
    * returns the frame state to draw it with (extent and size grown by the margin, the
    * coordinate-to-pixel transform shifted by it).
@@ -163,30 +217,15 @@ export class Retained {
    */
   begin(fs, rev, full = true) {
     const m = this.margin;
-    const pr = fs.pixelRatio;
     const res = fs.viewState.resolution;
-    const cw = fs.size[0] + 2 * m;
-    const ch = fs.size[1] + 2 * m;
-    const w = Math.round(cw * pr);
-    const h = Math.round(ch * pr);
-    const c = this.canvas;
-    if (c.width !== w || c.height !== h) {
-      c.width = w;
-      c.height = h;
-    }
-    Object.assign(c.style, { left: `${-m}px`, top: `${-m}px`, width: `${cw}px`,
-      height: `${ch}px`, transform: '', transformOrigin: '0 0' });
-    const ctx = /** @type {CanvasRenderingContext2D} */ (c.getContext('2d'));
-    ctx.setTransform(1, 0, 0, 1, 0, 0);
-    ctx.clearRect(0, 0, w, h);
+    const { ctx, w, h } = this.prepare_(fs, m);
     const e = fs.extent;
     const tf = fs.coordinateToPixelTransform;
-    const grown = { ...fs, size: [cw, ch],
+    const grown = { ...fs, size: [fs.size[0] + 2 * m, fs.size[1] + 2 * m],
       extent: [e[0] - m * res, e[1] - m * res, e[2] + m * res, e[3] + m * res],
       coordinateToPixelTransform: [tf[0], tf[1], tf[2], tf[3], tf[4] + m, tf[5] + m] };
     const f = this.frame_(fs, rev);
-    this.shown = { s: 1, tx: 0, ty: 0, m, pr };
-    this.drawn = { rev, cx: f.cx, cy: f.cy, res: f.res, rot: f.rot, w: f.w, h: f.h, pr,
+    this.drawn = { rev, cx: f.cx, cy: f.cy, res: f.res, rot: f.rot, w: f.w, h: f.h, pr: f.pr,
       m: full ? m : 0, box: m };
     this.redrawn++;
     return { fs: grown, ctx, w, h };
@@ -199,26 +238,7 @@ export class Retained {
    * @returns {{ctx: CanvasRenderingContext2D, w: number, h: number}}
    */
   plain(fs) {
-    const pr = fs.pixelRatio;
-    const w = Math.round(fs.size[0] * pr);
-    const h = Math.round(fs.size[1] * pr);
-    const c = this.canvas;
-    if (c.width !== w || c.height !== h) {
-      c.width = w;
-      c.height = h;
-    }
-    Object.assign(c.style, { left: '0', top: '0', width: '100%', height: '100%',
-      transform: '' });
     this.drawn = null;
-    this.shown = { s: 1, tx: 0, ty: 0, m: 0, pr };
-    const ctx = /** @type {CanvasRenderingContext2D} */ (c.getContext('2d'));
-    ctx.setTransform(1, 0, 0, 1, 0, 0);
-    ctx.clearRect(0, 0, w, h);
-    return { ctx, w, h };
-  }
-
-  /** Forget the picture: the next frame draws. */
-  invalidate() {
-    this.drawn = null;
+    return this.prepare_(fs, 0);
   }
 }

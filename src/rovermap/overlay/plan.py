@@ -163,6 +163,10 @@ class Overlay:
         self.version: Any = None
         self._key: Any = None
         self._lock = threading.RLock()
+        self._rows: list[dict[str, Any]] | None = None
+        # (point, the index it was derived from, the index without it, its plans)
+        self._without: tuple[int, MosaicIndex, MosaicIndex,
+                             dict[tuple[int, int, int], Any]] | None = None
 
     def update(self, mosaics: Sequence[PlacedMosaic]) -> int:
         """Make ``mosaics`` the current set; returns the number of cached plans dropped."""
@@ -225,9 +229,6 @@ class Overlay:
         plans[(z, x, y)] = (sig, plan)
         return plan, False
 
-    # (point, the index it was derived from, the index without it, its plans)
-    _without: tuple[int, MosaicIndex, MosaicIndex, dict[tuple[int, int, int], Any]] | None = None
-
     def sync(self, project: Any, positions: PositionsLike | None) -> None:
         """Bring the state in line with ``project.mosaics()`` placed at ``positions``
         (point -> (x, y), or an (n, 2) array indexed by point; default: the reported
@@ -251,8 +252,6 @@ class Overlay:
                 if pos is not None]
             self.update(placed)
             self._key = key
-
-    _rows: list[dict[str, Any]] | None = None
 
 
 _SERVICES: dict[tuple[str, str], Overlay] = {}
