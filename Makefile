@@ -8,7 +8,7 @@ APT_NEEDS := chromium:chromium nginx:nginx gdalinfo:gdal-bin vips:libvips-tools 
              node:nodejs npm:npm
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
-.PHONY: demo test setup system web lint pytest nodetest bench clean
+.PHONY: demo test setup system web lint pytest nodetest bench clean wheel wheeltest
 
 demo: setup web
 	$(BIN)/rovermap demo $(ARGS)
@@ -23,11 +23,29 @@ $(VENV)/.installed: pyproject.toml
 	$(BIN)/pip install -q -e ".[test]"
 	touch $@
 
-web: web/node_modules/.installed
+# The front end, bundled by esbuild (web/build.mjs) into the package: src/rovermap/server/static
+STATIC := src/rovermap/server/static/index.html
+web: web/node_modules/.installed $(STATIC)
 
 web/node_modules/.installed: web/package.json web/package-lock.json
 	cd web && npm ci --no-audit --no-fund
 	touch $@
+
+$(STATIC): web/node_modules/.installed web/build.mjs web/index.html $(shell find web/src -type f)
+	cd web && npm run --silent build
+
+# The wheel (front end included: setup.py's build hook runs `npm run build`), then the same
+# wheel installed in a fresh venv outside the clone and a browser test against that install.
+WHEEL_TMP ?= /tmp/rovermap-wheeltest
+wheel: setup
+	$(BIN)/python -m build --outdir dist .
+
+wheeltest: setup web
+	rm -rf $(WHEEL_TMP) && mkdir -p $(WHEEL_TMP)
+	$(BIN)/python -m build --wheel --outdir $(WHEEL_TMP)/dist .
+	$(PYTHON) -m venv $(WHEEL_TMP)/venv
+	$(WHEEL_TMP)/venv/bin/pip install -q $(WHEEL_TMP)/dist/*.whl
+	ROVERMAP_INSTALLED=$(WHEEL_TMP)/venv/bin/rovermap $(BIN)/pytest -q -p no:cacheprovider tests/installed
 
 # System packages the tests drive for real (Debian): Chromium for the browser tests, nginx
 # for the deployment test, GDAL and libvips command-line tools for comparisons.
@@ -43,6 +61,7 @@ system:
 
 lint: setup
 	$(BIN)/ruff check src tests benchmarks
+	$(BIN)/mypy src/rovermap
 
 pytest: setup web
 	$(BIN)/pytest -q
@@ -50,8 +69,16 @@ pytest: setup web
 nodetest: web
 	cd web && node --test spec/ && npm run --silent typecheck
 
+# The fast inner loop (meant to stay under 2 minutes): lint, the node tests and the Python tests
+# that need neither a browser nor minutes; `make test` runs everything.
+.PHONY: test-fast
+test-fast: setup web/node_modules/.installed
+	$(BIN)/ruff check src tests benchmarks
+	cd web && node --test spec/
+	$(BIN)/pytest -q -p no:cacheprovider -m "not browser and not slow"
+
 bench: setup web
 	for b in benchmarks/*.py; do echo "== $$b"; $(BIN)/python $$b --quick || exit 1; done
 
 clean:
-	rm -rf rovermap-data .pytest_cache
+	rm -rf rovermap-data .pytest_cache dist build src/rovermap/server/static

@@ -52,7 +52,8 @@ def main() -> None:
     try:
         t = truth(data)
         true_xy = t["true_xy"]
-        with running_server(data, workers=1) as url, httpx.Client(timeout=30) as c:
+        with running_server(data, workers=1) as url, \
+                httpx.Client(timeout=30, headers={"Origin": url}) as c:
             tr = c.get(f"{url}/api/traverse").json()
             reported = np.array(tr["reported"]).reshape(-1, 2)
             locations = [i for i, p in enumerate(tr["pairs"]) if p >= 3]

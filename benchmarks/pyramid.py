@@ -113,10 +113,10 @@ ROVERMAP_CHILD = """
 import sys, time
 from pathlib import Path
 t0 = time.perf_counter()
-from rovermap.pyramid import build_pyramid
+from rovermap.pyramid import PyramidOptions, build_pyramid
 t1 = time.perf_counter()
-info = build_pyramid(Path(sys.argv[1]), Path(sys.argv[2]), fmt=sys.argv[3],
-                     quality=int(sys.argv[4]), progress=False)
+info = build_pyramid(Path(sys.argv[1]), Path(sys.argv[2]),
+                     PyramidOptions(fmt=sys.argv[3], quality=int(sys.argv[4]), progress=False))
 t2 = time.perf_counter()
 print(f"import {t1 - t0:.2f} s, build {t2 - t1:.2f} s, max_zoom {info['max_zoom']}")
 """

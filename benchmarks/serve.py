@@ -32,6 +32,9 @@ sys.path.insert(0, str(ROOT))
 from tests.conftest import free_port, make_project, running_server  # noqa: E402
 
 from rovermap.deploy import nginx_config  # noqa: E402
+from rovermap.layers import tile_url  # noqa: E402
+
+BUILD = "bbench000001"
 
 LUA = """
 local paths = {}
@@ -56,10 +59,10 @@ def make_tiles(root: Path, n: int) -> list[str]:
     z = 9
     for i in range(n):
         x, y = i % side, i // side
-        d = root / "tiles" / "base" / str(z) / str(x)
+        d = root / "tiles" / "base" / BUILD / str(z) / str(x)
         d.mkdir(parents=True, exist_ok=True)
         (d / f"{y}.webp").write_bytes(variants[i % len(variants)])
-        urls.append(f"/tiles/base/{z}/{x}/{y}.webp")
+        urls.append(tile_url("base", BUILD, "webp").format(z=z, x=x, y=y))
     return urls
 
 
@@ -95,7 +98,12 @@ def main() -> None:
     tmp = Path(tempfile.mkdtemp(prefix="rovermap-serve-bench-"))
     try:
         root = tmp / "site"
-        make_project(root, n=50).close()
+        proj = make_project(root, n=50)
+        # one registered build of layer "base" (tile URLs carry the build: rovermap.layers)
+        proj.add_layer("base", "Base", "image", {"kind": "image", "ext": "webp",
+                                                 "tile_size": 256, "max_zoom": 9,
+                                                 "extent": [0, 0, 1, 1], "build": BUILD})
+        proj.close()
         urls = make_tiles(root, args.tiles)
         (tmp / "urls.txt").write_text("\n".join(urls) + "\n")
         script = tmp / "random.lua"

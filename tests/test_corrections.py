@@ -11,6 +11,17 @@ from rovermap import corrections
 from rovermap.errors import ConflictError, InputError, NotFoundError
 from rovermap.fabric import stretch
 from rovermap.models import Correction
+from tests.conftest import make_project
+from tests.pgtest import BACKENDS, backend_env
+
+
+@pytest.fixture(params=BACKENDS)
+def project(request, tmp_path):
+    """The project of ``tests.conftest``, on each backend (SQLite file, PostgreSQL)."""
+    with backend_env(request.param):
+        p = make_project(tmp_path / "site")
+        yield p
+        p.close()
 
 
 def test_move_undo_redo_restore(project):

@@ -73,8 +73,8 @@ def test_geojson_crs_member_and_option(site: SiteFrame, tmp_path: Path) -> None:
     (r,) = read_places(_write(tmp_path / "c.geojson", crs84), site)
     np.testing.assert_allclose([r.x, r.y], site.from_lonlat(137.37, -4.668), atol=1e-9)
     # ...but WGS 84 asked for explicitly is refused: it is not on Mars.
-    with pytest.raises(InputError, match=r"c\.geojson: CRS 'WGS 84' is on a body of radius "
-                                         r"6378137 m, not Mars"):
+    with pytest.raises(InputError, match=r"c\.geojson: CRS 'WGS 84' \(--crs\) is an Earth CRS "
+                                         r"\(radius 6378137 m\), not on Mars"):
         read_places(tmp_path / "c.geojson", site, crs="EPSG:4326")
 
 
@@ -263,7 +263,7 @@ def test_cli_places_and_observations(tmp_path: Path) -> None:
     assert "added 2 places" in r.output
     assert [(p.name, p.kind) for p in project.places()] == [("A", "target"), ("B", "target")]
     r = runner.invoke(main, [*data, "places", "list", "--json"])
-    rows = [json.loads(line) for line in r.stdout.splitlines()]
+    rows = json.loads(r.stdout)  # one JSON array (the --json convention of every listing)
     assert [row["name"] for row in rows] == ["A", "B"]
     assert abs(rows[1]["lon"] - 137.371) < 1e-9 and abs(rows[1]["lat"] + 4.669) < 1e-9
     r = runner.invoke(main, [*data, "places", "list"])
@@ -283,3 +283,17 @@ def test_cli_places_and_observations(tmp_path: Path) -> None:
     r = runner.invoke(main, [*data, "observations", "list", "48", "2470"])
     assert json.loads(r.stdout) == {"kind": "chemcam", "data": {"target": "Buckskin"}}
     project.close()
+
+
+def test_one_crs_policy_for_places(site: SiteFrame, tmp_path: Path) -> None:
+    """A GeoPackage stating WGS 84 is refused like a traverse's (body.resolve_crs); --crs with
+    the body's CRS reads its degrees as Mars lon/lat."""
+    f = tmp_path / "wgs.gpkg"
+    pyogrio.raw.write(f, shapely.to_wkb(shapely.points([[137.37, -4.668]])),
+                      [np.array(["A"], dtype=object)], fields=["name"], crs="EPSG:4326",
+                      geometry_type="Point", driver="GPKG")
+    with pytest.raises(InputError, match=r"wgs\.gpkg: CRS 'WGS 84' \(the file's CRS\) is an "
+                                         r"Earth CRS .* pass --crs IAU_2015:49900"):
+        read_places(f, site)
+    (p,) = read_places(f, site, crs="IAU_2015:49900")
+    np.testing.assert_allclose([p.x, p.y], site.from_lonlat(137.37, -4.668), atol=1e-6)

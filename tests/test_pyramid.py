@@ -15,8 +15,10 @@ import rasterio
 
 from rovermap.body import SiteFrame, equirectangular_crs
 from rovermap.errors import DiskSpaceError, InputError, InputNotFoundError, NotFoundError
+from rovermap.layers import LEGACY_BUILD, is_build_id
 from rovermap.project import Project
 from rovermap.pyramid import (
+    PyramidOptions,
     add_image_layer,
     build_pyramid,
     level_shape,
@@ -93,7 +95,7 @@ def test_geotiff_rgb_png_pixels_equal_source(tmp_path: Path) -> None:
     data = R.texture(600, 1000, 3)
     src = R.write_geotiff(tmp_path / "rgb.tif", data, res=0.25)
     dest = tmp_path / "tiles" / "rgb"
-    info = build_pyramid(src, dest, fmt="png", progress=False)
+    info = build_pyramid(src, dest, PyramidOptions(fmt="png", progress=False))
     check_layout(dest, info)
     assert (info["width"], info["height"], info["max_zoom"]) == (1000, 600, 2)
     assert info["bands"] == 4 and info["kind"] == "image" and info["source"] == "rgb.tif"
@@ -112,12 +114,12 @@ def test_geotiff_rgb_png_pixels_equal_source(tmp_path: Path) -> None:
 
 def test_jpeg_padding_is_black_and_webp_transparent(tmp_path: Path) -> None:
     src = R.write_geotiff(tmp_path / "g.tif", R.texture(300, 500, 1), res=1.0)
-    info = build_pyramid(src, tmp_path / "j", fmt="jpeg", progress=False)
+    info = build_pyramid(src, tmp_path / "j", PyramidOptions(fmt="jpeg", progress=False))
     check_layout(tmp_path / "j", info)
     assert info["ext"] == "jpg" and info["bands"] == 1
     edge = pyvips.Image.new_from_file(str(tmp_path / "j/1/1/1.jpg")).numpy()
     assert edge[60:, :].max() <= 8 and edge[:, 250:].max() <= 8  # 500x300: edge at 244, 44
-    info = build_pyramid(src, tmp_path / "w", fmt="webp", progress=False)
+    info = build_pyramid(src, tmp_path / "w", PyramidOptions(fmt="webp", progress=False))
     check_layout(tmp_path / "w", info)
     edge = pyvips.Image.new_from_file(str(tmp_path / "w/1/1/1.webp")).numpy()
     assert edge.shape[2] == 4
@@ -129,7 +131,7 @@ def test_nodata_becomes_transparent(tmp_path: Path) -> None:
     data[0, :50, :60] = 0
     data[data == 0] = 0
     src = R.write_geotiff(tmp_path / "nd.tif", data, nodata=0)
-    info = build_pyramid(src, tmp_path / "nd", fmt="png", progress=False)
+    info = build_pyramid(src, tmp_path / "nd", PyramidOptions(fmt="png", progress=False))
     full = mosaic_level(tmp_path / "nd", info, info["max_zoom"])
     assert (full[:50, :60, -1] == 0).all()
     assert (full[:200, :300, -1] == (data[0] != 0) * 255).all()
@@ -139,7 +141,7 @@ def test_uint16_and_float_are_stretched(tmp_path: Path) -> None:
     for dtype in ("uint16", "float32"):
         data = R.texture(200, 300, 1, dtype)
         src = R.write_geotiff(tmp_path / f"{dtype}.tif", data)
-        info = build_pyramid(src, tmp_path / dtype, fmt="png", progress=False)
+        info = build_pyramid(src, tmp_path / dtype, PyramidOptions(fmt="png", progress=False))
         lo, hi = info["stretch"]
         assert np.percentile(data, 0.2) < lo < hi < np.percentile(data, 99.8)
         full = mosaic_level(tmp_path / dtype, info, info["max_zoom"])[:200, :300, 0]
@@ -150,10 +152,11 @@ def test_uint16_and_float_are_stretched(tmp_path: Path) -> None:
 
 def test_tile_size_and_single_tile(tmp_path: Path) -> None:
     src = R.write_geotiff(tmp_path / "s.tif", R.texture(100, 70, 3))
-    info = build_pyramid(src, tmp_path / "one", progress=False)
+    info = build_pyramid(src, tmp_path / "one", PyramidOptions(progress=False))
     assert info["max_zoom"] == 0
     check_layout(tmp_path / "one", info)
-    info = build_pyramid(src, tmp_path / "t32", tile_size=32, fmt="jpeg", progress=False)
+    info = build_pyramid(src, tmp_path / "t32",
+                         PyramidOptions(tile_size=32, fmt="jpeg", progress=False))
     assert info["max_zoom"] == 2 and info["tile_size"] == 32
     check_layout(tmp_path / "t32", info)
 
@@ -162,7 +165,7 @@ def test_tile_size_and_single_tile(tmp_path: Path) -> None:
 def test_jpeg2000_input(tmp_path: Path) -> None:
     data = R.texture(300, 520, 1)
     src = R.write_jp2(tmp_path / "ESP_TEST_RED.JP2", data)
-    info = build_pyramid(src, tmp_path / "jp2", fmt="png", progress=False)
+    info = build_pyramid(src, tmp_path / "jp2", PyramidOptions(fmt="png", progress=False))
     check_layout(tmp_path / "jp2", info)
     assert info["extent"] == pytest.approx([-65.0, -37.5, 65.0, 37.5], abs=1e-6)
     full = mosaic_level(tmp_path / "jp2", info, info["max_zoom"])
@@ -173,8 +176,8 @@ def test_jpeg2000_input(tmp_path: Path) -> None:
 def test_pds3_input(tmp_path: Path, detached: bool) -> None:
     data = R.texture(150, 1200, 1, "uint8" if not detached else "uint16")
     path = R.write_pds3(tmp_path / "PSP_TEST.IMG", data, res=0.5, detached=detached)
-    info = build_pyramid(tmp_path / "PSP_TEST.IMG", tmp_path / "pds", fmt="png",
-                         progress=False)
+    info = build_pyramid(tmp_path / "PSP_TEST.IMG", tmp_path / "pds",
+                         PyramidOptions(fmt="png", progress=False))
     check_layout(tmp_path / "pds", info)
     assert (info["width"], info["height"], info["resolution"]) == (1200, 150, 0.5)
     assert info["georef"] == "file"
@@ -188,14 +191,15 @@ def test_pds3_input(tmp_path: Path, detached: bool) -> None:
 def test_no_georeferencing_refused_then_placed(tmp_path: Path) -> None:
     src = R.write_geotiff(tmp_path / "plain.tif", R.texture(100, 200, 1), crs=None)
     with pytest.raises(InputError, match=r"plain\.tif.*no georeferencing.*--pixel-size"):
-        build_pyramid(src, tmp_path / "p", progress=False)
+        build_pyramid(src, tmp_path / "p", PyramidOptions(progress=False))
     assert not (tmp_path / "p").exists()
     with pytest.raises(InputError, match="go together"):
-        build_pyramid(src, tmp_path / "p", pixel_size=0.5, progress=False)
+        build_pyramid(src, tmp_path / "p", PyramidOptions(pixel_size=0.5, progress=False))
     with pytest.raises(InputError, match="positive"):
-        build_pyramid(src, tmp_path / "p", pixel_size=-1, origin=(0, 0), progress=False)
-    info = build_pyramid(src, tmp_path / "p", pixel_size=0.5, origin=(10.0, 20.0),
-                         progress=False)
+        build_pyramid(src, tmp_path / "p",
+                      PyramidOptions(pixel_size=-1, origin=(0, 0), progress=False))
+    info = build_pyramid(src, tmp_path / "p",
+                         PyramidOptions(pixel_size=0.5, origin=(10.0, 20.0), progress=False))
     assert info["extent"] == [10.0, -30.0, 110.0, 20.0] and info["georef"] == "manual"
     check_layout(tmp_path / "p", info)
 
@@ -208,7 +212,7 @@ def test_other_crs_is_reprojected_into_the_site(tmp_path: Path) -> None:
         centre = apply_affine(ds.transform, 150.5, 100.5)
     lon, lat = native.to_lonlat(*native.from_projected(*centre))
     site = SiteFrame.from_reference(float(lat), float(lon))  # eqc centred on the image
-    info = build_pyramid(src, tmp_path / "w", site=site, fmt="png", progress=False)
+    info = build_pyramid(src, tmp_path / "w", PyramidOptions(site=site, fmt="png", progress=False))
     check_layout(tmp_path / "w", info)
     assert info["reprojected"] is True
     xmin, ymin, xmax, ymax = info["extent"]
@@ -216,7 +220,8 @@ def test_other_crs_is_reprojected_into_the_site(tmp_path: Path) -> None:
     assert (xmin + xmax) / 2 == pytest.approx(0.0, abs=2.0)
     assert (ymin + ymax) / 2 == pytest.approx(0.0, abs=2.0)
     assert 250 < xmax - xmin < 350 and 190 < ymax - ymin < 210
-    same = build_pyramid(src, tmp_path / "n", site=native, fmt="png", progress=False)
+    same = build_pyramid(src, tmp_path / "n",
+                         PyramidOptions(site=native, fmt="png", progress=False))
     assert same["reprojected"] is False
 
 
@@ -224,8 +229,9 @@ def test_other_crs_is_reprojected_into_the_site(tmp_path: Path) -> None:
 def test_real_gale_dem_hillshade(tmp_path: Path) -> None:
     realdata(R.REAL_DEM)
     keep = tmp_path / "imports" / "gale.tif"
-    info = build_pyramid(R.REAL_DEM, tmp_path / "dem", kind="dem", dem_copy=keep,
-                         dem_ref="imports/gale.tif", fmt="png", progress=False)
+    info = build_pyramid(R.REAL_DEM, tmp_path / "dem",
+                         PyramidOptions(kind="dem", dem_copy=keep, dem_ref="imports/gale.tif",
+                                        fmt="png", progress=False))
     check_layout(tmp_path / "dem", info)
     assert info["kind"] == "dem" and info["dem"]["style"] == "hillshade"
     assert info["dem"]["file"] == "imports/gale.tif"
@@ -246,33 +252,33 @@ def test_real_gale_dem_hillshade(tmp_path: Path) -> None:
 
 def test_synthetic_dem_colour(tmp_path: Path) -> None:
     src = R.write_dem(tmp_path / "hill.tif")
-    info = build_pyramid(src, tmp_path / "c", kind="dem", dem_style="colour", fmt="webp",
-                         progress=False)
+    info = build_pyramid(src, tmp_path / "c",
+                         PyramidOptions(kind="dem", dem_style="colour", fmt="webp", progress=False))
     check_layout(tmp_path / "c", info)
     assert info["dem"]["file"] is None and info["dem"]["style"] == "colour"
     assert info["dem"]["max"] - info["dem"]["min"] == pytest.approx(40.0, abs=0.5)
     tile = pyvips.Image.new_from_file(str(tmp_path / "c/1/0/0.webp")).numpy()
     assert (tile[:20, :30, 3] == 0).all() and (tile[30:200, 40:250, 3] == 255).all()
     with pytest.raises(InputError, match="one band"):
-        build_pyramid(R.write_geotiff(tmp_path / "rgb.tif", R.texture(20, 20, 3)),
-                      tmp_path / "x", kind="dem", progress=False)
+        build_pyramid(R.write_geotiff(tmp_path / "rgb.tif", R.texture(20, 20, 3)), tmp_path / "x",
+                      PyramidOptions(kind="dem", progress=False))
 
 
 # -- bad input, disk space, atomicity -------------------------------------------------------------
 def test_bad_inputs_name_the_file_and_leave_nothing(tmp_path: Path) -> None:
     out = tmp_path / "tiles" / "x"
     with pytest.raises(InputNotFoundError, match=r"missing\.tif"):
-        build_pyramid(tmp_path / "missing.tif", out, progress=False)
+        build_pyramid(tmp_path / "missing.tif", out, PyramidOptions(progress=False))
     txt = tmp_path / "readme.jp2"
     txt.write_text("not a JPEG 2000 at all")
     with pytest.raises(InputError, match=r"readme\.jp2"):
-        build_pyramid(txt, out, progress=False)
+        build_pyramid(txt, out, PyramidOptions(progress=False))
     unknown = tmp_path / "blob.xyz"
     unknown.write_bytes(np.random.default_rng(1).integers(0, 255, 5000, np.uint8).tobytes())
     with pytest.raises(InputError, match=r"blob\.xyz.*not an image"):
-        build_pyramid(unknown, out, progress=False)
+        build_pyramid(unknown, out, PyramidOptions(progress=False))
     with pytest.raises(InputError, match="tile format"):
-        build_pyramid(txt, out, fmt="gif", progress=False)
+        build_pyramid(txt, out, PyramidOptions(fmt="gif", progress=False))
     assert not out.exists()
     assert not out.parent.exists() or not list(out.parent.iterdir())
 
@@ -283,7 +289,7 @@ def test_truncated_file(tmp_path: Path) -> None:
     cut.write_bytes(full.read_bytes()[: full.stat().st_size // 2])
     out = tmp_path / "tiles" / "cut"
     with pytest.raises(InputError, match=r"cut\.tif.*(truncated|corrupt)"):
-        build_pyramid(cut, out, progress=False)
+        build_pyramid(cut, out, PyramidOptions(progress=False))
     assert not out.exists() and not list(out.parent.iterdir())
 
 
@@ -291,9 +297,9 @@ def test_not_enough_disk_space(tmp_path: Path) -> None:
     src = R.write_geotiff(tmp_path / "big.tif", R.texture(300, 300, 3))
     out = tmp_path / "tiles" / "big"
     with pytest.raises(DiskSpaceError, match=r"big\.tif.*GiB.*free"):
-        build_pyramid(src, out, progress=False, disk_free=lambda p: 10_000)
+        build_pyramid(src, out, PyramidOptions(progress=False, disk_free=lambda p: 10_000))
     assert not out.exists() and not list(out.parent.iterdir())
-    build_pyramid(src, out, progress=False, disk_free=lambda p: 10 * 2**30)
+    build_pyramid(src, out, PyramidOptions(progress=False, disk_free=lambda p: 10 * 2**30))
     assert (out / "pyramid.json").exists()
 
 
@@ -307,7 +313,7 @@ def test_interrupt_leaves_no_pyramid(tmp_path: Path) -> None:
         raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        build_pyramid(src, out, progress=False, on_progress=stop)
+        build_pyramid(src, out, PyramidOptions(progress=False, on_progress=stop))
     assert calls
     assert not out.exists() and not list(out.parent.iterdir())
 
@@ -315,10 +321,10 @@ def test_interrupt_leaves_no_pyramid(tmp_path: Path) -> None:
 def test_rebuild_replaces_atomically_and_cleans_stale_temporaries(tmp_path: Path) -> None:
     src = R.write_geotiff(tmp_path / "img.tif", R.texture(100, 100, 1))
     out = tmp_path / "tiles" / "img"
-    build_pyramid(src, out, fmt="png", progress=False)
+    build_pyramid(src, out, PyramidOptions(fmt="png", progress=False))
     stale = out.parent / ".img.tmp-999999999-abcd"  # a build killed with -9
     (stale / "2").mkdir(parents=True)
-    info = build_pyramid(src, out, fmt="jpeg", progress=False)
+    info = build_pyramid(src, out, PyramidOptions(fmt="jpeg", progress=False))
     assert info["format"] == "jpeg" and not stale.exists()
     assert sorted(p.name for p in out.parent.iterdir()) == ["img"]
     check_layout(out, info)
@@ -336,17 +342,22 @@ def test_add_image_layer_defines_site_and_registers(tmp_path: Path) -> None:
     e0, n0 = site.origin
     assert e0 == pytest.approx(R.E0 + 150 * 0.25, abs=1e-6)
     assert n0 == pytest.approx(R.N0 - 100 * 0.25, abs=1e-6)
-    assert (proj.tiles_dir / "hirise-red" / "pyramid.json").exists()
+    build = lay["info"]["build"]
+    assert is_build_id(build) and build != LEGACY_BUILD
+    assert json.loads((proj.tiles_dir / "hirise-red" / build / "pyramid.json").read_text()) \
+        == lay["info"]
+    assert sorted(p.name for p in (proj.tiles_dir / "hirise-red").iterdir()) == [build]
+    assert not (proj.tiles_dir / "hirise-red" / build / "pending.json").exists()
     again = add_image_layer(proj, src, progress=False)
     assert again["id"] == "hirise-red-2" and again["position"] == 1
     assert proj.site == site
-    # a DEM keeps its heights in imports/
+    # a DEM keeps its heights in its build folder
     dem = add_image_layer(proj, R.write_dem(tmp_path / "dem.tif"), kind="dem",
                           dem_style="colour", progress=False)
-    assert dem["info"]["dem"]["file"] == "imports/dem.tif"
-    assert (proj.root / "imports" / "dem.tif").exists()
+    kept = f"tiles/dem/{dem['info']['build']}/dem.tif"
+    assert dem["info"]["dem"]["file"] == kept and (proj.root / kept).exists()
     remove_layer(proj, "dem")
-    assert not (proj.root / "imports" / "dem.tif").exists()
+    assert not (proj.root / kept).exists()
     assert not (proj.tiles_dir / "dem").exists()
     assert [x["id"] for x in proj.layers()] == ["hirise-red", "hirise-red-2"]
     with pytest.raises(NotFoundError):
@@ -369,3 +380,23 @@ def test_first_image_without_crs_gets_default_site(tmp_path: Path) -> None:
                           res=2.0)
     lay2 = add_image_layer(proj, geo, progress=False)
     assert lay2["info"]["extent"] == pytest.approx([0.0, -64.0, 128.0, 64.0], abs=1e-3)
+
+
+def test_replace_rebuilds_in_place_with_a_new_build(tmp_path: Path) -> None:
+    proj = Project(tmp_path / "data")
+    src = R.write_geotiff(tmp_path / "base.tif", R.texture(200, 300, 1), res=0.25)
+    first = add_image_layer(proj, src, fmt="png", progress=False)
+    proj.update_layer("base", opacity=0.5)
+    v0 = proj.versions()["layers_version"]
+    other = R.write_geotiff(tmp_path / "other.tif", R.texture(200, 300, 3), res=0.25)
+    second = add_image_layer(proj, other, name="base", fmt="png", replace=True, progress=False)
+    assert second["id"] == "base" and second["opacity"] == 0.5
+    assert second["position"] == first["position"] and len(proj.layers()) == 1
+    b0, b1 = first["info"]["build"], second["info"]["build"]
+    assert b0 != b1 and second["info"]["bands"] == 4 and second["source"] == str(other)
+    assert sorted(p.name for p in (proj.tiles_dir / "base").iterdir()) == [b1]
+    assert proj.versions()["layers_version"] > v0
+    with pytest.raises(InputError, match="cannot replace"):
+        add_image_layer(proj, R.write_dem(tmp_path / "base.tif"), kind="dem", replace=True,
+                        progress=False)
+    assert proj.layer("base")["info"]["build"] == b1

@@ -11,6 +11,7 @@ import sys
 
 import numpy as np
 import pyogrio
+import pytest
 
 from rovermap.project import Project
 from rovermap.raster import query_layers
@@ -22,6 +23,7 @@ def rovermap(*args: str) -> subprocess.CompletedProcess[str]:
                           text=True, check=True)
 
 
+@pytest.mark.slow
 def test_gale_dem_waypoint_and_targets(tmp_path):
     mission = "orbital/msl_gale_mmgis_test_mission"
     dem = realdata(f"{mission}/Data/missionDEM.tif")

@@ -7,7 +7,9 @@ event list, :func:`replay`.
 
 Event kinds
 -----------
-``move``     anchor location ``point`` at ``to`` (its previous position is kept in ``from``).
+``move``     anchor location ``point`` at ``to`` (its previous position is kept in ``from``),
+             optionally with the rover's heading there (``heading_deg``); ``auto`` marks a move
+             the localizer made rather than a person.
 ``reset``    remove the correction of ``point`` (it follows the fabric stretch again).
 ``restore``  make the anchors equal to their state right after event ``target``.
 ``undo``     revert the most recent edit (move, reset or restore) not yet undone.
@@ -25,6 +27,7 @@ A committed event is durable: the database runs in WAL mode with ``synchronous=F
 from __future__ import annotations
 
 import math
+import unicodedata
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -105,16 +108,18 @@ def replay(events: list[Correction]) -> State:
     return st
 
 
-def events(project: Project) -> list[Correction]:
-    """The whole log, oldest first."""
-    rows = project.db.execute("SELECT * FROM events ORDER BY id").fetchall()
+def events(project: Project, *, after: int = 0) -> list[Correction]:
+    """The log, oldest first (only the events with an id above ``after``)."""
+    rows = project.db.execute("SELECT * FROM events WHERE id > ? ORDER BY id",
+                              (int(after),)).fetchall()
     return [_row(r) for r in rows]
 
 
 def _row(r: Any) -> Correction:
     fx = None if r["from_x"] is None else (r["from_x"], r["from_y"])
     tx = None if r["to_x"] is None else (r["to_x"], r["to_y"])
-    return Correction(r["id"], r["ts"], r["user"], r["kind"], r["point"], fx, tx, r["target"])
+    return Correction(r["id"], r["ts"], r["user"], r["kind"], r["point"], fx, tx, r["target"],
+                      r["heading_deg"], bool(r["auto"]))
 
 
 def version(project: Project) -> int:
@@ -139,6 +144,36 @@ def _check_xy(x: Any, y: Any) -> tuple[float, float]:
     return fx, fy
 
 
+def check_user(user: str) -> str:
+    """``user`` as stored: stripped, 1-64 characters, no control characters.
+
+    Examples
+    --------
+    >>> check_user("  ann ")
+    'ann'
+    >>> check_user("ann\\nbob")
+    Traceback (most recent call last):
+    ...
+    rovermap.errors.InputError: user name 'ann\\nbob' contains a control character
+    """
+    name = (user or "").strip()
+    if not name:
+        return "anonymous"
+    if any(unicodedata.category(c).startswith("C") for c in name):
+        raise InputError(f"user name {name!r} contains a control character")
+    if len(name) > 64:
+        raise InputError(f"user name {name[:20]!r}... is longer than 64 characters")
+    return name
+
+
+def _check_heading(h: Any) -> float | None:
+    if h is None:
+        return None
+    if isinstance(h, bool) or not isinstance(h, int | float) or not math.isfinite(h):
+        raise InputError(f"heading must be a finite number of degrees, got {h!r}")
+    return float(h) % 360.0
+
+
 def append(
     project: Project,
     kind: str,
@@ -148,17 +183,23 @@ def append(
     point: int | None = None,
     to: tuple[Any, Any] | None = None,
     target: int | None = None,
+    heading_deg: float | None = None,
+    auto: bool = False,
 ) -> Correction:
     """Validate and append one event; return it once it is committed (durable).
 
     ``base_version`` is the version the client saw; when it is not the current version the
     event is refused with :class:`ConflictError` and nothing changes.  ``None`` skips the check
-    (the CLI acting on the newest state).
+    (the CLI acting on the newest state).  ``heading_deg`` (degrees, stored modulo 360) is
+    only for a move.
     """
     if kind not in ("move", "reset", "undo", "redo", "restore"):
         raise InputError(f"unknown correction kind {kind!r}")
-    user = (user or "anonymous").strip()[:64] or "anonymous"
+    user = check_user(user)
     to_xy = _check_xy(*to) if to is not None else None
+    heading = _check_heading(heading_deg)
+    if heading is not None and kind != "move":
+        raise InputError(f"only a move sets a heading, not a {kind}")
     with project.transaction() as db:
         current = int(db.execute("SELECT COALESCE(MAX(id), 0) FROM events").fetchone()[0])
         if base_version is not None and int(base_version) != current:
@@ -190,13 +231,28 @@ def append(
             if target is None or not (0 <= int(target) <= current):
                 raise NotFoundError(f"no version {target!r} to restore (current is {current})")
             target = int(target)
-        cur = db.execute(
-            "INSERT INTO events (user, kind, point, from_x, from_y, to_x, to_y, target) "
-            "VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
-            (user, kind, point, *(from_xy or (None, None)), *(to_xy or (None, None)), target),
-        )
-        row = db.execute("SELECT * FROM events WHERE id = ?", (cur.lastrowid,)).fetchone()
+        row = db.execute(
+            'INSERT INTO events ("user", kind, point, from_x, from_y, to_x, to_y, target, '
+            "heading_deg, auto) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING *",
+            (user, kind, point, *(from_xy or (None, None)), *(to_xy or (None, None)), target,
+             heading, int(bool(auto))),
+        ).fetchone()
     return _row(row)
+
+
+def move(
+    project: Project,
+    point: int,
+    to: tuple[float, float],
+    *,
+    user: str,
+    base_version: int | None,
+    heading_deg: float | None = None,
+    auto: bool = False,
+) -> Correction:
+    """Anchor location ``point`` at ``to`` (:func:`append` of a ``move``)."""
+    return append(project, "move", user=user, base_version=base_version, point=point, to=to,
+                  heading_deg=heading_deg, auto=auto)
 
 
 def _current_position(db: Any, anchors: Anchors, point: int) -> tuple[float, float]:
@@ -248,5 +304,6 @@ def history(project: Project, point: int | None = None) -> list[dict[str, Any]]:
             continue
         out.append({"id": e.id, "ts": e.ts, "user": e.user, "kind": e.kind, "point": e.point,
                     "from": list(e.from_xy) if e.from_xy else None,
-                    "to": list(e.to_xy) if e.to_xy else None, "target": e.target})
+                    "to": list(e.to_xy) if e.to_xy else None, "target": e.target,
+                    "heading_deg": e.heading_deg, "auto": e.auto})
     return out

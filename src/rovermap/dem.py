@@ -164,7 +164,7 @@ def _box_count(valid: npt.NDArray[np.bool_], k: int) -> npt.NDArray[np.int32]:
     """Number of valid cells in the k x k window (cut to the grid) around every cell."""
     r = k // 2
     h, w = valid.shape
-    s = np.zeros((h + 2 * r + 1, w + 2 * r + 1), dtype=np.int32)
+    s: npt.NDArray[np.int32] = np.zeros((h + 2 * r + 1, w + 2 * r + 1), dtype=np.int32)
     s[r + 1:r + 1 + h, r + 1:r + 1 + w] = valid
     s = s.cumsum(0, dtype=np.int32).cumsum(1, dtype=np.int32)
     return (s[k:, k:] - s[:-k, k:] - s[k:, :-k] + s[:-k, :-k]).astype(np.int32)

@@ -51,6 +51,26 @@ turns in place and out-and-back moves) the literal formula's worst error is 10-1
 2-3 m with the blend, and with anchors every 5th/10th drive the window (0.5, 0.9) cuts the worst
 error from 6.6/6.3 m (literal) to 3.8/4.0 m, where (0.3, 0.7) gives 5.4/5.6 m; with anchors at
 site starts the thresholds change the 95th percentile by under 1 m.
+
+What the stretch assumes of the frame
+-------------------------------------
+Rotations and stretches are done in site-frame metres, i.e. in the site's projected CRS
+(:mod:`rovermap.body`).  They mean what they mean on the ground only where that frame is
+*locally isotropic with unit scale*: a rotation by ``R`` keeps ground lengths, and ``k`` is the
+ground stretch, when a site metre is a ground metre in every direction.  The site's
+equirectangular frame has true scale on its standard parallel ``lat_ts`` and east scale
+``cos(lat_ts) / cos(lat)`` elsewhere (north scale 1), so:
+
+* sites are made with ``lat_ts`` at the site's latitude (also for the MER tables, whose own
+  projection has ``lat_ts = 0``: placed there, every east-west drive was 1 / cos(lat) long in
+  the stretch's eyes, 3.3 % at Gusev);
+* the remaining anisotropy across a segment spanning ``dy`` metres north-south is
+  ``tan(lat) dy / R`` (first order): 1.5e-4 for 2 km at Gusev (-14.6 deg), 8.1e-4 for 1 km at
+  70 deg (checked in ``tests/test_fabric_frame.py``), so the stretch keeps ground lengths to
+  0.1 % for segments up to about 1 km north-south at 70 deg and 5 km at 20 deg.  Beyond that
+  (polar sites) a conformal site CRS (polar stereographic, ``SiteFrame.from_crs``) keeps the
+  stretch's rotations true at any latitude; distances shown to the user never depend on it (they
+  are ground distances, :meth:`rovermap.body.SiteFrame.ground_distance`).
 """
 
 from __future__ import annotations
@@ -60,6 +80,7 @@ from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from .errors import InputError
 from .types import FloatArray
@@ -97,7 +118,7 @@ def _as_path(reported: Any) -> FloatArray:
 
 def anchor_arrays(
     reported: Any, anchors: Mapping[int, Any]
-) -> tuple[FloatArray, np.ndarray, FloatArray]:
+) -> tuple[FloatArray, npt.NDArray[np.int64], FloatArray]:
     """Validate ``(reported, anchors)``; return the path, sorted anchor indices and positions.
 
     The start of the traverse is added as an implicit anchor at its reported position unless
@@ -137,7 +158,7 @@ def anchor_arrays(
     return p, ia, ca
 
 
-def segment_bounds(n: int, anchor_indices: Any) -> np.ndarray:
+def segment_bounds(n: int, anchor_indices: Any) -> npt.NDArray[np.int64]:
     """Segment id of every point: ``j`` for ``anchor[j] <= i < anchor[j + 1]``.
 
     ``anchor_indices`` must be sorted and start at 0; the last id covers the points after the
@@ -272,7 +293,7 @@ def stretch_segment(
     """
     if ob_idx is None:
         seg = reported[oa_idx:]
-        return seg + (np.asarray(ca, dtype=np.float64) - reported[oa_idx])
+        return seg + (np.asarray(ca, dtype=np.float64) - reported[oa_idx, :])
     return _segment(reported[oa_idx:ob_idx + 1], ca, cb, chord_ratio)
 
 

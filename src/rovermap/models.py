@@ -81,3 +81,5 @@ class Correction:
     from_xy: tuple[float, float] | None
     to_xy: tuple[float, float] | None
     target: int | None
+    heading_deg: float | None = None  # the rover heading set with a move (degrees), if any
+    auto: bool = False  # made by the localizer, not by a person

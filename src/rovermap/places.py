@@ -23,8 +23,11 @@ Places
 * **GeoPackage, Shapefile, KML** through GDAL (first layer, Point geometries; KML is read as
   body lon/lat, as Google Earth's Mars mode writes it).
 
-Every other attribute goes into ``Place.props``.  A CRS on another body (e.g. WGS 84 given
-explicitly) is refused.
+Every other attribute goes into ``Place.props``.  Tables are read by the one tabular reader
+(:mod:`rovermap.tables`: delimiters, comments, column aliases, JSON-safe values) and CRSs follow
+the one CRS policy (:func:`rovermap.body.resolve_crs`): a CRS on another body (WGS 84 given
+with ``--crs``, stated by a GeoPackage or shapefile, or named by a GeoJSON ``crs`` member other
+than the format's CRS84 default) is refused, naming the file.
 
 Location metadata
 -----------------
@@ -38,42 +41,35 @@ the problem; nothing is returned, so nothing is stored.
 
 Examples
 --------
->>> _number("12.5"), _number("7"), _number("abc")
-(12.5, 7, 'abc')
->>> _find({"Name": 1, "x": 2}, NAME_KEYS)
+>>> _find({"Name": 1, "x": 2}, "name")
 'Name'
 """
 
 from __future__ import annotations
 
-import csv
-import io
 import json
 import math
 import os
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pyproj
 
-from .body import SiteFrame
+from .body import SiteFrame, check_body_crs, is_geojson_default, parse_crs, resolve_crs
 from .errors import InputError, InputNotFoundError
 from .models import Place
+from .tables import ALIASES, cell_value, find_column, jsonable, read_csv, read_text
 
-NAME_KEYS = ("name", "target", "target_name", "label", "title")
-KIND_KEYS = ("kind",)
+NAME_KEYS = ALIASES["name"]
 XY_KEYS = (("x", "y"),)
-LONLAT_KEYS = (("lon", "lat"), ("longitude", "latitude"), ("lon_dd", "lat_dd"), ("long", "lat"))
-EN_KEYS = (("easting", "northing"), ("easting_m", "northing_m"))
-SITE_KEYS = ("site",)
-DRIVE_KEYS = ("drive",)
+LONLAT_KEYS = (("lon", "lat"),)
+EN_KEYS = (("easting", "northing"),)
 
 JSON_SUFFIXES = (".json", ".geojson")
 CSV_SUFFIXES = (".csv", ".tsv", ".txt")
 OGR_SUFFIXES = (".gpkg", ".shp", ".kml", ".fgb")
-WGS84_NAMES = ("crs84", "epsg:4326", "epsg::4326", "ogc:1.3:crs84", "ogc::crs84")
 
 
 class _NonFinite(float):
@@ -85,32 +81,14 @@ def _parse_constant(s: str) -> _NonFinite:
 
 
 # -- small helpers ---------------------------------------------------------------------------
-def _number(s: str) -> Any:
-    """A CSV cell as int, float or the string itself (finite numbers only)."""
-    t = s.strip()
-    try:
-        return int(t)
-    except ValueError:
-        pass
-    try:
-        v = float(t)
-    except ValueError:
-        return s
-    return v if math.isfinite(v) else s
-
-
-def _find(d: dict[str, Any], keys: Iterable[str]) -> str | None:
-    """The first key of ``d`` equal to one of ``keys`` ignoring case (in ``keys`` order)."""
-    lower = {str(k).strip().lower(): k for k in d}
-    for k in keys:
-        if k in lower:
-            return str(lower[k])
-    return None
+def _find(d: dict[str, Any], key: str) -> str | None:
+    """The key of ``d`` for the logical column ``key`` (:data:`rovermap.tables.ALIASES`)."""
+    return find_column(d, key)
 
 
 def _find_pair(d: dict[str, Any], pairs: Sequence[tuple[str, str]]) -> tuple[str, str] | None:
     for a, b in pairs:
-        ka, kb = _find(d, (a,)), _find(d, (b,))
+        ka, kb = _find(d, a), _find(d, b)
         if ka is not None and kb is not None:
             return ka, kb
     return None
@@ -150,13 +128,6 @@ def _check_path(path: str | os.PathLike[str]) -> Path:
     return p
 
 
-def _read_text(p: Path) -> str:
-    try:
-        return p.read_text(encoding="utf-8-sig")
-    except UnicodeDecodeError as exc:
-        raise InputError(f"{p}: not UTF-8 text (byte {exc.start}): {exc.reason}") from None
-
-
 def _kind_of(p: Path, text: str | None = None) -> str:
     """``json``, ``csv`` or ``ogr`` from the suffix (or, for unknown ones, the content)."""
     s = p.suffix.lower()
@@ -166,7 +137,7 @@ def _kind_of(p: Path, text: str | None = None) -> str:
         return "csv"
     if s in OGR_SUFFIXES:
         return "ogr"
-    head = (text if text is not None else _read_text(p)).lstrip()[:1]
+    head = (text if text is not None else read_text(p)).lstrip()[:1]
     if head in ("{", "["):
         return "json"
     raise InputError(f"{p}: unknown format {s or '(no extension)'!r}; use GeoJSON (.geojson, "
@@ -174,7 +145,7 @@ def _kind_of(p: Path, text: str | None = None) -> str:
 
 
 def _load_json(p: Path) -> Any:
-    text = _read_text(p)
+    text = read_text(p)
     try:
         return json.loads(text, parse_constant=_parse_constant)
     except json.JSONDecodeError as exc:
@@ -182,48 +153,13 @@ def _load_json(p: Path) -> Any:
                          f"{exc.msg}") from None
 
 
-def _csv_rows(p: Path) -> Iterator[tuple[int, dict[str, str]]]:
-    """``(line number, row)`` for each data row of a CSV file with a header line."""
-    text = _read_text(p)
-    if not text.strip():
+def _csv_rows(p: Path) -> Iterator[tuple[str, dict[str, str]]]:
+    """``(where, row)`` for each data row of a table (:func:`rovermap.tables.read_csv`)."""
+    if not read_text(p).strip():
         raise InputError(f"{p}: the file is empty")
-    first = text.lstrip().splitlines()[0]
-    delim = max(",;\t|", key=first.count) if any(c in first for c in ",;\t|") else ","
-    reader = csv.reader(io.StringIO(text), delimiter=delim)
-    try:
-        header = [h.strip() for h in next(reader)]
-        while not any(header):
-            header = [h.strip() for h in next(reader)]
-    except StopIteration:
-        raise InputError(f"{p}: the file is empty") from None
-    except csv.Error as exc:
-        raise InputError(f"{p}: malformed CSV header: {exc}") from None
-    dup = {h for h in header if h and header.count(h) > 1}
-    if dup:
-        raise InputError(f"{p}: duplicate column name(s) {sorted(dup)} in the header")
-    try:
-        for row in reader:
-            line = reader.line_num
-            if not any(c.strip() for c in row):
-                continue
-            if len(row) > len(header):
-                raise InputError(f"{p}: line {line}: {len(row)} values but the header names "
-                                 f"{len(header)} columns")
-            yield line, {h: (row[j] if j < len(row) else "") for j, h in enumerate(header) if h}
-    except csv.Error as exc:
-        raise InputError(f"{p}: line {reader.line_num}: malformed CSV: {exc}") from None
-
-
-def _parse_crs(crs: Any, where: str) -> pyproj.CRS:
-    try:
-        return pyproj.CRS.from_user_input(crs)
-    except pyproj.exceptions.CRSError as exc:
-        raise InputError(f"{where}: unknown CRS {crs!r}: {exc}") from None
-
-
-def _is_wgs84_name(name: str) -> bool:
-    n = name.strip().lower().replace("urn:ogc:def:crs:", "")
-    return n in WGS84_NAMES or n.endswith("crs84")
+    t = read_csv(p)
+    for i in range(len(t)):
+        yield t.where[i], {k: str(v) for k, v in t.row(i).items()}
 
 
 class _Transform:
@@ -234,16 +170,7 @@ class _Transform:
         self.crs = crs
         self.geographic = crs is None or crs.is_geographic
         if crs is not None:
-            ell = crs.ellipsoid
-            r = site.body.radius_m
-            if ell is not None and abs(ell.semi_major_metre - r) > 1e-6 * r:
-                raise InputError(
-                    f"{where}: CRS {crs.name!r} is on a body of radius "
-                    f"{ell.semi_major_metre:.0f} m, not {site.body.name} "
-                    f"({r:.0f} m); give the file's {site.body.name} CRS with --crs")
-            if not (crs.is_geographic or crs.is_projected):
-                raise InputError(f"{where}: CRS {crs.name!r} is neither geographic nor "
-                                 "projected")
+            check_body_crs(crs, site.body, where=where)
             if crs.is_geographic:
                 self._to_body = pyproj.Transformer.from_crs(crs, site.body.crs, always_xy=True)
 
@@ -283,7 +210,7 @@ def read_places(
     attribute holding the name (default: the first of :data:`NAME_KEYS` present).
     """
     p = _check_path(path)
-    ucrs = _parse_crs(crs, str(p)) if crs is not None else None
+    ucrs = resolve_crs(str(p), body=site.body, user=crs)
     fmt = _kind_of(p)
     if fmt == "json":
         places = _places_geojson(p, site, ucrs, kind, name_field)
@@ -299,11 +226,11 @@ def read_places(
 def _name_kind(props: dict[str, Any], where: str, kind: str | None,
                name_field: str | None) -> tuple[str, str, dict[str, Any]]:
     if name_field is not None:
-        nk = _find(props, (name_field.lower(),))
+        nk = _find(props, name_field)
         if nk is None:
             raise InputError(f"{where}: no {name_field!r} attribute")
     else:
-        nk = _find(props, NAME_KEYS)
+        nk = _find(props, "name")
         if nk is None:
             raise InputError(f"{where}: no name (expected one of the attributes "
                              f"{', '.join(NAME_KEYS)}; or pass --name-field)")
@@ -311,7 +238,7 @@ def _name_kind(props: dict[str, Any], where: str, kind: str | None,
     if name is None or (isinstance(name, float) and not math.isfinite(name)) \
             or not str(name).strip():
         raise InputError(f"{where}: the name ({nk!r}) is empty")
-    kk = _find(props, KIND_KEYS)
+    kk = _find(props, "kind")
     k = str(props[kk]).strip() if kk is not None and props[kk] not in (None, "") else ""
     rest = {key: v for key, v in props.items() if key not in (nk, kk)}
     return str(name).strip(), k or kind or "feature", rest
@@ -330,8 +257,9 @@ def _places_geojson(p: Path, site: SiteFrame, crs: pyproj.CRS | None, kind: str 
         raise InputError(f"{p}: not a GeoJSON FeatureCollection or Feature")
     if crs is None and isinstance(doc.get("crs"), dict):
         name = (doc["crs"].get("properties") or {}).get("name")
-        if isinstance(name, str) and not _is_wgs84_name(name):
-            crs = _parse_crs(name, f"{p}: the file's 'crs' member")
+        if isinstance(name, str) and not is_geojson_default(name):
+            crs = resolve_crs(str(p), body=site.body, stated=parse_crs(
+                name, f"{p}: the file's 'crs' member"))
     tr = _Transform(site, crs, str(p))
     names: list[str] = []
     kinds: list[str] = []
@@ -416,17 +344,17 @@ def _places_csv(p: Path, site: SiteFrame, crs: pyproj.CRS | None, kind: str | No
     coords: list[tuple[float, float]] = []
     wheres: list[str] = []
     for line, row in rows:
-        where = f"{p}: line {line}"
+        where = f"{p}: {line}"
         name, k, rest = _name_kind(dict(row), where, kind, name_field)
         a = _coord(row[pair[0]], f"{where} ({name!r})", f"column {pair[0]!r}")
         b = _coord(row[pair[1]], f"{where} ({name!r})", f"column {pair[1]!r}")
-        props = {key: _number(v) for key, v in rest.items()
+        props = {key: cell_value(v) for key, v in rest.items()
                  if key not in pair and v.strip() != ""}
         names.append(name)
         kinds.append(k)
         props_l.append(props)
         coords.append((a, b))
-        wheres.append(f"line {line} ({name!r})")
+        wheres.append(f"{line} ({name!r})")
     if mode == "site":
         return [Place(n, a, b, k, pr)
                 for n, (a, b), k, pr in zip(names, coords, kinds, props_l, strict=True)]
@@ -435,7 +363,7 @@ def _places_csv(p: Path, site: SiteFrame, crs: pyproj.CRS | None, kind: str | No
 
 def _places_ogr(p: Path, site: SiteFrame, crs: pyproj.CRS | None, kind: str | None,
                 name_field: str | None) -> list[Place]:
-    import pyogrio
+    import pyogrio.errors
     import pyogrio.raw
     import shapely
 
@@ -443,8 +371,11 @@ def _places_ogr(p: Path, site: SiteFrame, crs: pyproj.CRS | None, kind: str | No
         meta, _, geoms, fields = pyogrio.raw.read(p)
     except pyogrio.errors.DataSourceError as exc:
         raise InputError(f"{p}: GDAL cannot read it: {exc}") from None
-    if crs is None and meta.get("crs") and p.suffix.lower() != ".kml":
-        crs = _parse_crs(meta["crs"], f"{p}: the layer CRS")
+    if geoms is None:
+        raise InputError(f"{p}: the layer has no geometry column")
+    if crs is None and meta.get("crs"):
+        crs = resolve_crs(str(p), body=site.body, stated=meta["crs"],
+                          implied=p.suffix.lower() == ".kml")
     tr = _Transform(site, crs, str(p))
     cols = [str(c) for c in meta["fields"]]
     names: list[str] = []
@@ -453,7 +384,7 @@ def _places_ogr(p: Path, site: SiteFrame, crs: pyproj.CRS | None, kind: str | No
     coords: list[tuple[float, float]] = []
     for i in range(len(geoms)):
         where = f"{p}: feature {i + 1}"
-        props = {c: _plain(fields[j][i]) for j, c in enumerate(cols)}
+        props = {c: jsonable(fields[j][i]) for j, c in enumerate(cols)}
         name, k, rest = _name_kind(props, where, kind, name_field)
         where = f"{where} ({name!r})"
         g = shapely.from_wkb(geoms[i]) if geoms[i] is not None else None
@@ -467,19 +398,6 @@ def _places_ogr(p: Path, site: SiteFrame, crs: pyproj.CRS | None, kind: str | No
         props_l.append(rest)
         coords.append((a, b))
     return _finish(p, "feature", tr, names, kinds, props_l, coords)
-
-
-def _plain(v: Any) -> Any:
-    """A numpy scalar from GDAL as a JSON-ready Python value (NaN -> None)."""
-    if isinstance(v, np.generic):
-        v = v.item()
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    if isinstance(v, bytes):
-        return v.decode("utf-8", "replace")
-    if not isinstance(v, (str, int, float, bool)) and v is not None:
-        return str(v)
-    return v
 
 
 # -- location metadata -----------------------------------------------------------------------
@@ -499,12 +417,12 @@ def _int_field(value: Any, where: str, field: str) -> int:
 
 def _meta_record(rec: dict[str, Any], where: str,
                  kind: str | None) -> tuple[int, int, str, dict[str, Any]]:
-    sk, dk = _find(rec, SITE_KEYS), _find(rec, DRIVE_KEYS)
+    sk, dk = _find(rec, "site"), _find(rec, "drive")
     if sk is None or dk is None:
         raise InputError(f"{where}: no {'site' if sk is None else 'drive'} field")
     site = _int_field(rec[sk], where, "site")
     drive = _int_field(rec[dk], where, "drive")
-    kk = _find(rec, KIND_KEYS)
+    kk = _find(rec, "kind")
     k = rec.get(kk) if kk is not None else None
     if k is None or (isinstance(k, str) and not k.strip()):
         k = kind
@@ -537,7 +455,7 @@ def read_location_meta(
             unit = "feature"
         elif isinstance(doc, list):
             items = doc
-        elif isinstance(doc, dict) and _find(doc, SITE_KEYS):
+        elif isinstance(doc, dict) and _find(doc, "site"):
             items = [doc]
         else:
             raise InputError(f"{p}: expected a JSON list of objects with site, drive and kind")
@@ -555,8 +473,8 @@ def read_location_meta(
             out.append(_meta_record(rec, where, kind))
     elif fmt == "csv":
         for line, row in _csv_rows(p):
-            rec = {k: _number(v) for k, v in row.items() if v.strip() != ""}
-            out.append(_meta_record(rec, f"{p}: line {line}", kind))
+            rec = {k: cell_value(v) for k, v in row.items() if v.strip() != ""}
+            out.append(_meta_record(rec, f"{p}: {line}", kind))
     else:
         raise InputError(f"{p}: location metadata must be JSON or CSV, not "
                          f"{p.suffix or '(no extension)'!r}")

@@ -13,6 +13,15 @@ temporary sibling and rename it into place as the last step.
 
 The database is opened with ``journal_mode=WAL`` and ``synchronous=FULL`` so that a committed
 transaction (an acknowledged correction) survives ``kill -9`` and power loss.
+
+The schema has a version (``PRAGMA user_version``, :data:`SCHEMA_VERSION`); opening an older
+database upgrades it in place, in one transaction (:data:`MIGRATIONS`).  Foreign keys are real
+(a mosaic row goes with its layer).  Every change counter (``traverse_version``,
+``mosaics_version``, ``layers_version``) is bumped in the same transaction as its change.
+
+A team deployment keeps the repository in PostgreSQL instead (``DATA/database-url``,
+``$ROVERMAP_DB`` or ``Project(..., db=URL)``; see :mod:`rovermap.db.postgres`); the tiles
+stay in the folder.
 """
 
 from __future__ import annotations
@@ -36,6 +45,7 @@ DEFAULT_DATA = Path("rovermap-data")
 DB_NAME = "rovermap.sqlite"
 
 SCHEMA = """
+-- version 1: the schema of sessions 1-3 (databases without a user_version are at 1)
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
 CREATE TABLE IF NOT EXISTS layers (
     id TEXT PRIMARY KEY,
@@ -85,6 +95,72 @@ CREATE TABLE IF NOT EXISTS mosaics (
 );
 """
 
+SCHEMA_VERSION = 2
+"""The schema this code writes (``PRAGMA user_version``); older databases are upgraded in place."""
+
+MIGRATIONS: dict[int, str] = {
+    # 1 -> 2: events name their heading and whether a localizer made them; localization
+    # proposals; accounts; mosaics are layers (a layers row of kind 'mosaic') and go with them.
+    2: """
+ALTER TABLE events ADD COLUMN heading_deg REAL;
+ALTER TABLE events ADD COLUMN auto INTEGER NOT NULL DEFAULT 0;
+CREATE TABLE proposals (
+    point INTEGER PRIMARY KEY,
+    x REAL, y REAL, heading_deg REAL, confidence REAL, confident INTEGER,
+    status TEXT CHECK (status IN ('open', 'accepted', 'rejected')),
+    created TEXT
+);
+CREATE TABLE users (
+    name TEXT PRIMARY KEY,
+    role TEXT NOT NULL CHECK (role IN ('viewer', 'editor', 'admin')),
+    password_hash TEXT NOT NULL,
+    created TEXT NOT NULL DEFAULT (strftime('%Y-%m-%dT%H:%M:%fZ', 'now'))
+);
+CREATE TABLE credentials (
+    hash TEXT PRIMARY KEY,
+    user TEXT NOT NULL REFERENCES users (name) ON DELETE CASCADE,
+    kind TEXT NOT NULL CHECK (kind IN ('session', 'token')),
+    created TEXT NOT NULL DEFAULT (strftime('%Y-%m-%dT%H:%M:%fZ', 'now')),
+    expires REAL
+);
+CREATE INDEX credentials_user ON credentials (user);
+INSERT INTO layers (id, name, kind, position, visible, opacity, source, info)
+    SELECT m.layer_id, 'Navcam ' || m.point, 'mosaic',
+           (SELECT COALESCE(MAX(position), -1) + 1 FROM layers) + m.draw_order, 1, 1.0, NULL,
+           m.info
+    FROM mosaics m WHERE m.layer_id NOT IN (SELECT id FROM layers);
+CREATE TABLE mosaics_v2 (
+    point INTEGER PRIMARY KEY,
+    layer_id TEXT NOT NULL REFERENCES layers (id) ON DELETE CASCADE,
+    dem_path TEXT NOT NULL,
+    info TEXT NOT NULL DEFAULT '{}',
+    draw_order INTEGER NOT NULL DEFAULT 0
+);
+INSERT INTO mosaics_v2 SELECT point, layer_id, dem_path, info, draw_order FROM mosaics;
+DROP TABLE mosaics;
+ALTER TABLE mosaics_v2 RENAME TO mosaics;
+CREATE INDEX mosaics_layer ON mosaics (layer_id);
+""",
+}
+
+
+DB_URL_FILE = "database-url"
+"""``DATA/database-url``: where the repository lives when it is not ``rovermap.sqlite`` (a
+PostgreSQL URL, written by ``rovermap db copy --to``)."""
+
+
+def database_url(root: Path, explicit: str | None = None) -> str | None:
+    """The PostgreSQL URL of the project in ``root``: ``explicit``, else ``$ROVERMAP_DB``,
+    else ``root/database-url``; None for the project's own SQLite file."""
+    url = explicit or os.environ.get("ROVERMAP_DB")
+    if not url and (root / DB_URL_FILE).is_file():
+        url = (root / DB_URL_FILE).read_text().strip()
+    if not url or url == "sqlite":
+        return None
+    if not url.startswith(("postgresql://", "postgres://")):
+        raise InputError(f"database {url[:60]!r}: give a postgresql:// URL (or 'sqlite')")
+    return url
+
 
 def data_dir(explicit: str | os.PathLike[str] | None = None) -> Path:
     """The project folder: ``explicit``, else ``$ROVERMAP_DATA``, else ``./rovermap-data``."""
@@ -100,9 +176,12 @@ class Project:
     One connection per thread (sqlite3 connections are not shared across threads).
     """
 
-    def __init__(self, root: str | os.PathLike[str], *, create: bool = True) -> None:
+    def __init__(self, root: str | os.PathLike[str], *, create: bool = True,
+                 recover: bool = True, db: str | None = None) -> None:
         self.root = Path(root)
-        if not create and not (self.root / DB_NAME).exists():
+        self.db_url = database_url(self.root, db)
+        """The PostgreSQL URL the repository lives in, or None: ``DATA/rovermap.sqlite``."""
+        if not create and self.db_url is None and not (self.root / DB_NAME).exists():
             raise NotFoundError(
                 f"{self.root}: no rovermap project here (run `rovermap demo` or "
                 "`rovermap basemap add` first, or pass --data)"
@@ -110,7 +189,11 @@ class Project:
         for sub in ("tiles", "imports", "navcam"):
             (self.root / sub).mkdir(parents=True, exist_ok=True)
         self._local = threading.local()
-        self.db.executescript(SCHEMA)
+        self._migrate()
+        if recover:  # finish or undo what killed builds left (rovermap.build.recover)
+            from .build import recover as _recover
+
+            _recover(self)
 
     # -- paths -------------------------------------------------------------------------------
     @property
@@ -131,8 +214,20 @@ class Project:
 
     # -- connection --------------------------------------------------------------------------
     @property
+    def backend(self) -> str:
+        """``"sqlite"`` or ``"postgresql"``."""
+        return "sqlite" if self.db_url is None else "postgresql"
+
+    @property
     def db(self) -> sqlite3.Connection:
+        """This thread's connection (a :class:`rovermap.db.postgres.Connection`, which speaks
+        the same calls, when the project lives in PostgreSQL)."""
         conn = getattr(self._local, "conn", None)
+        if conn is None and self.db_url is not None:
+            from .db.postgres import Connection
+
+            conn = Connection(self.db_url)
+            self._local.conn = conn
         if conn is None:
             conn = sqlite3.connect(self.db_path, timeout=30.0, isolation_level=None)
             conn.row_factory = sqlite3.Row
@@ -144,15 +239,85 @@ class Project:
 
     @contextmanager
     def transaction(self) -> Iterator[sqlite3.Connection]:
-        """``BEGIN IMMEDIATE`` ... ``COMMIT`` (or ``ROLLBACK`` on error)."""
+        """``BEGIN IMMEDIATE`` ... ``COMMIT`` (or ``ROLLBACK`` on error).
+
+        On PostgreSQL the same: one write transaction at a time (an advisory lock), and the
+        commit notifies every server (``NOTIFY rovermap``).
+        """
         db = self.db
-        db.execute("BEGIN IMMEDIATE")
+        pg = self.db_url is not None
+        if pg:
+            db.begin_write()  # type: ignore[attr-defined]
+        else:
+            db.execute("BEGIN IMMEDIATE")
         try:
             yield db
         except BaseException:
-            db.execute("ROLLBACK")
+            if pg:
+                db.rollback()
+            else:
+                db.execute("ROLLBACK")
             raise
-        db.execute("COMMIT")
+        if pg:
+            db.commit_write()  # type: ignore[attr-defined]
+        else:
+            db.execute("COMMIT")
+
+    def _migrate(self) -> None:
+        """Create or upgrade the schema to :data:`SCHEMA_VERSION`, in one transaction.
+
+        Several processes may open a project at once: the version is re-read under the write
+        lock, so exactly one of them upgrades and the others see the result.
+        """
+        if self.db_url is not None:
+            self._migrate_pg()
+            return
+        if int(self.db.execute("PRAGMA user_version").fetchone()[0]) == SCHEMA_VERSION:
+            return
+        with self.transaction() as db:
+            v = int(db.execute("PRAGMA user_version").fetchone()[0])
+            if v > SCHEMA_VERSION:
+                raise InputError(
+                    f"{self.db_path}: the database has schema version {v}, newer than this "
+                    f"rovermap understands ({SCHEMA_VERSION}); upgrade rovermap")
+            if v == 0:
+                for stmt in _statements(SCHEMA):
+                    db.execute(stmt)
+                v = 1
+            for to in range(v + 1, SCHEMA_VERSION + 1):
+                for stmt in _statements(MIGRATIONS[to]):
+                    db.execute(stmt)
+            bad = db.execute("PRAGMA foreign_key_check").fetchall()
+            if bad:
+                raise InputError(f"{self.db_path}: {len(bad)} rows break a foreign key after "
+                                 f"the upgrade to schema version {SCHEMA_VERSION}: "
+                                 f"{[tuple(r) for r in bad[:5]]}")
+            db.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
+
+    def _migrate_pg(self) -> None:
+        from .db import postgres
+
+        db: Any = self.db
+        if postgres.has_schema(db) and self.schema_version == SCHEMA_VERSION:
+            return
+        with self.transaction():
+            if not postgres.has_schema(db):
+                postgres.create_schema(db)
+                db.execute("INSERT INTO meta (key, value) VALUES ('schema_version', ?)",
+                           (str(SCHEMA_VERSION),))
+            v = self.schema_version
+            if v != SCHEMA_VERSION:
+                raise InputError(
+                    f"{self.db_url}: the database has schema version {v}, this rovermap "
+                    f"writes {SCHEMA_VERSION}; use the matching rovermap")
+
+    @property
+    def schema_version(self) -> int:
+        if self.db_url is not None:
+            row = self.db.execute("SELECT value FROM meta WHERE key = 'schema_version'"
+                                  ).fetchone()
+            return 0 if row is None else int(row[0])
+        return int(self.db.execute("PRAGMA user_version").fetchone()[0])
 
     def close(self) -> None:
         conn = getattr(self._local, "conn", None)
@@ -195,18 +360,15 @@ class Project:
         self, layer_id: str, name: str, kind: str, info: dict[str, Any],
         *, source: str | None = None, opacity: float = 1.0, visible: bool = True,
     ) -> None:
-        """Register (or replace) a layer; new layers go on top of the image/dem stack."""
+        """Register (or replace) a layer; new layers go on top of the image/dem stack.
+
+        Replacing keeps the row (an upsert, not a delete and insert), so what refers to the
+        layer (its mosaic) stays.
+        """
         with self.transaction() as db:
-            row = db.execute("SELECT position FROM layers WHERE id = ?", (layer_id,)).fetchone()
-            if row is None:
-                pos = db.execute("SELECT COALESCE(MAX(position), -1) + 1 FROM layers").fetchone()[0]
-            else:
-                pos = row[0]
-            db.execute(
-                "INSERT OR REPLACE INTO layers (id, name, kind, position, visible, opacity, "
-                "source, info) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
-                (layer_id, name, kind, pos, int(visible), opacity, source, json.dumps(info)),
-            )
+            _upsert_layer(db, layer_id, name, kind, info, source=source, opacity=opacity,
+                          visible=visible)
+            _bump(db, "layers_version")
 
     def layers(self, kind: str | None = None) -> list[dict[str, Any]]:
         """All layers, bottom first, each as a dict with its ``info`` decoded."""
@@ -227,15 +389,23 @@ class Project:
         bad = set(fields) - allowed
         if bad:
             raise InputError(f"cannot change layer field(s) {sorted(bad)}")
-        self.layer(layer_id)
         with self.transaction() as db:
+            if db.execute("SELECT 1 FROM layers WHERE id = ?", (layer_id,)).fetchone() is None:
+                raise NotFoundError(f"no layer {layer_id!r}")
             for k, v in fields.items():
                 db.execute(f"UPDATE layers SET {k} = ? WHERE id = ?", (v, layer_id))
+            _bump(db, "layers_version")
         return self.layer(layer_id)
 
     def remove_layer(self, layer_id: str) -> None:
+        """Unregister a layer; its mosaic row, if any, goes with it (``ON DELETE CASCADE``)."""
         with self.transaction() as db:
+            had_mosaic = db.execute("SELECT 1 FROM mosaics WHERE layer_id = ?",
+                                    (layer_id,)).fetchone() is not None
             db.execute("DELETE FROM layers WHERE id = ?", (layer_id,))
+            _bump(db, "layers_version")
+            if had_mosaic:
+                _bump(db, "mosaics_version")
 
     # -- traverse ----------------------------------------------------------------------------
     def set_traverse(self, trav: Traverse, *, append: bool = False) -> int:
@@ -253,7 +423,7 @@ class Project:
                 "cx, cy, props) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
                 [(start + i, *r) for i, r in enumerate(rows)],
             )
-        self._bump("traverse_version")
+            _bump(db, "traverse_version")
         return len(rows)
 
     def traverse(self) -> Traverse | None:
@@ -264,7 +434,10 @@ class Project:
         if not rows:
             return None
         a = np.array([tuple(r)[:10] for r in rows], dtype=object)
-        f = lambda j: np.array([np.nan if v is None else v for v in a[:, j]], dtype=float)  # noqa: E731
+
+        def f(j: int) -> np.ndarray:
+            return np.array([np.nan if v is None else v for v in a[:, j]], dtype=float)
+
         cxy = np.column_stack([f(8), f(9)])
         return Traverse(
             xy=np.column_stack([f(3), f(4)]),
@@ -305,7 +478,9 @@ class Project:
 
     # -- Navcam mosaics ----------------------------------------------------------------------
     def add_mosaic(self, point: int, layer_id: str, dem_path: str, info: dict[str, Any]) -> None:
+        """Register the mosaic of location ``point`` and its layer (kind ``mosaic``)."""
         with self.transaction() as db:
+            _upsert_layer(db, layer_id, f"Navcam {int(point)}", "mosaic", info)
             order = db.execute("SELECT COALESCE(MAX(draw_order), -1) + 1 FROM mosaics"
                                ).fetchone()[0]
             db.execute(
@@ -315,7 +490,7 @@ class Project:
                 "info = excluded.info",
                 (point, layer_id, dem_path, json.dumps(info), order),
             )
-        self._bump("mosaics_version")
+            _bump(db, "mosaics_version")
 
     def mosaics(self) -> list[dict[str, Any]]:
         rows = self.db.execute("SELECT * FROM mosaics ORDER BY draw_order").fetchall()
@@ -331,11 +506,62 @@ class Project:
             agg = "MAX(draw_order) + 1" if where == "front" else "MIN(draw_order) - 1"
             db.execute(f"UPDATE mosaics SET draw_order = (SELECT {agg} FROM mosaics) "
                        "WHERE point = ?", (point,))
-        self._bump("mosaics_version")
+            _bump(db, "mosaics_version")
 
     # -- versions ------------------------------------------------------------------------------
-    def _bump(self, key: str) -> None:
-        self.set_meta(key, int(self.get_meta(key, 0)) + 1)
+    def versions(self) -> dict[str, int]:
+        """The change counters a client watches, read in one statement (one snapshot)."""
+        rows = self.db.execute(
+            "SELECT key, value FROM meta WHERE key IN "
+            "('traverse_version', 'mosaics_version', 'layers_version', 'proposals_version') "
+            "UNION ALL SELECT 'version', CAST(COALESCE(MAX(id), 0) AS TEXT) FROM events"
+        ).fetchall()
+        out = {"version": 0, "traverse_version": 0, "mosaics_version": 0, "layers_version": 0,
+               "proposals_version": 0}
+        out.update({r[0]: int(json.loads(r[1]) if isinstance(r[1], str) else r[1])
+                    for r in rows})
+        return out
+
+
+def _bump(db: sqlite3.Connection, key: str) -> None:
+    """Add one to the counter ``key``, inside the caller's transaction (with its change)."""
+    db.execute("INSERT INTO meta (key, value) VALUES (?, '1') ON CONFLICT (key) DO UPDATE "
+               "SET value = CAST(CAST(meta.value AS INTEGER) + 1 AS TEXT)", (key,))
+
+
+bump_counter = _bump
+"""Public name of :func:`_bump`: call it inside ``with project.transaction() as db:``."""
+
+
+def _upsert_layer(
+    db: sqlite3.Connection, layer_id: str, name: str, kind: str, info: dict[str, Any],
+    *, source: str | None = None, opacity: float = 1.0, visible: bool = True,
+) -> None:
+    row = db.execute("SELECT position FROM layers WHERE id = ?", (layer_id,)).fetchone()
+    pos = (db.execute("SELECT COALESCE(MAX(position), -1) + 1 FROM layers").fetchone()[0]
+           if row is None else row[0])
+    db.execute(
+        "INSERT INTO layers (id, name, kind, position, visible, opacity, source, info) "
+        "VALUES (?, ?, ?, ?, ?, ?, ?, ?) ON CONFLICT (id) DO UPDATE SET name = excluded.name, "
+        "kind = excluded.kind, visible = excluded.visible, opacity = excluded.opacity, "
+        "source = excluded.source, info = excluded.info",
+        (layer_id, name, kind, pos, int(visible), opacity, source, json.dumps(info)),
+    )
+
+
+def _statements(script: str) -> Iterator[str]:
+    """The complete SQL statements of ``script``, one at a time (no implicit COMMIT, unlike
+    ``executescript``, so a migration is one transaction)."""
+    buf = ""
+    for line in script.splitlines(keepends=True):
+        if line.lstrip().startswith("--"):
+            continue
+        buf += line
+        if sqlite3.complete_statement(buf):
+            yield buf.strip()
+            buf = ""
+    if buf.strip():
+        raise ValueError(f"incomplete SQL statement: {buf!r}")
 
 
 def _traverse_rows(t: Traverse) -> list[tuple[Any, ...]]:

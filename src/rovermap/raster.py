@@ -30,8 +30,11 @@ import rasterio.windows
 
 from .body import SiteFrame
 from .errors import InputError, InputNotFoundError
+from .layers import Layer
 
 if TYPE_CHECKING:
+    from affine import Affine
+
     from .project import Project
 
 __all__ = [
@@ -95,7 +98,7 @@ def open_raster(path: str | os.PathLike[str]) -> Any:
         ) from exc
 
 
-def apply_affine(t: Any, x: float, y: float) -> tuple[float, float]:
+def apply_affine(t: Affine, x: float, y: float) -> tuple[float, float]:
     """``t * (x, y)`` for an :class:`affine.Affine` (spelled out: affine 3 deprecates ``*``).
 
     Examples
@@ -107,7 +110,7 @@ def apply_affine(t: Any, x: float, y: float) -> tuple[float, float]:
     return t.a * x + t.b * y + t.c, t.d * x + t.e * y + t.f
 
 
-def north_up(west: float, north: float, res: float) -> Any:
+def north_up(west: float, north: float, res: float) -> Affine:
     """The north-up geotransform with top-left corner (west, north) and square pixels."""
     from affine import Affine
 
@@ -157,7 +160,7 @@ def stretch_to_uint8(a: npt.ArrayLike, lo: float, hi: float) -> npt.NDArray[np.u
     """
     x = np.asarray(a, dtype=np.float32)
     scale = np.float32(255.0 / (hi - lo)) if hi > lo else np.float32(0.0)
-    y = (x - np.float32(lo)) * scale
+    y: npt.NDArray[np.float32] = (x - np.float32(lo)) * scale
     y = np.nan_to_num(y, nan=0.0, posinf=255.0, neginf=0.0)
     return np.clip(np.rint(y), 0, 255).astype(np.uint8)
 
@@ -315,7 +318,7 @@ def _sample_tile(folder: Path, info: dict[str, Any], x: float, y: float) -> list
         mode = im.mode
     if px is None:
         return None
-    vals = [float(v) for v in (px if isinstance(px, tuple) else (px,))]  # type: ignore[arg-type]
+    vals = [float(v) for v in (px if isinstance(px, tuple) else (px,))]
     if mode in ("RGBA", "LA"):
         if vals[-1] == 0:
             return None
@@ -348,9 +351,9 @@ def query_layers(project: Project, x: float, y: float) -> dict[str, Any]:
                 else:
                     value = sample_point(src, x, y, site)
             else:
-                value = _sample_tile(project.tiles_dir / lay["id"], info, x, y)
+                value = _sample_tile(Layer.from_row(lay).folder(project.tiles_dir), info, x, y)
         except InputError:
-            value = _sample_tile(project.tiles_dir / lay["id"], info, x, y)
+            value = _sample_tile(Layer.from_row(lay).folder(project.tiles_dir), info, x, y)
         if value is not None:
             pixels.append({"layer": lay["id"], "name": lay["name"], "value": value})
     if site is not None:

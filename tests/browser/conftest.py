@@ -28,6 +28,15 @@ CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networki
 VIEWPORT = {"width": 1280, "height": 800}
 
 
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Every test in this folder drives Chromium: mark it ``browser`` (so ``-m "not browser"``,
+    `make test-fast`, excludes it) whether or not its module says so."""
+    for item in items:
+        if item.path.is_relative_to(HERE):
+            item.add_marker(pytest.mark.browser)
+
+
 def _rovermap() -> list[str]:
     exe = Path(sys.executable).with_name("rovermap")
     return [str(exe)] if exe.exists() else [sys.executable, "-m", "rovermap.cli"]
@@ -208,5 +217,6 @@ def api(server: str) -> Any:
     """Tiny JSON client for checking what the server stored."""
     import httpx
 
-    with httpx.Client(base_url=server, timeout=10) as c:
+    # Writes need the server's own Origin (the server refuses cross-site writes).
+    with httpx.Client(base_url=server, timeout=10, headers={"Origin": server}) as c:
         yield c

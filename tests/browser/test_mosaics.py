@@ -45,7 +45,7 @@ def _away(api, mosaics, idx):
 
 
 def _levels(mp, point):
-    return {int(d["url"].split("/")[3]) for d in mp.js("rm.mosaics.drawn")
+    return {int(d["url"].split("/")[-3]) for d in mp.js("rm.mosaics.drawn")
             if d["point"] == point}
 
 

@@ -47,6 +47,10 @@ def test_diamonds_only_from_5_percent(map_page, api):
     mp = map_page
     t = _trav(api)
     idx = _diamonds(t)[len(_diamonds(t)) // 2]
+    # at 5 % the diamonds are thinned by screen distance (pathlayer.js): take one drawn there
+    mp.set_view(mp.js("rm.traverse.position(arg)", idx), 5)
+    shown = mp.js("Array.from(rm.traverse.path.shownDiamonds(rm.view.getResolution()))")
+    idx = min(shown, key=lambda i: abs(i - idx))
     pos = mp.js("rm.traverse.position(arg)", idx)
     counts = mp.js("rm.traverse.data.diamonds.length")
     assert counts == len(_diamonds(t))

@@ -12,8 +12,10 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 from click.testing import CliRunner
 
+from rovermap.build import is_temp_name
 from rovermap.cli import main
 
 _spec = importlib.util.spec_from_file_location(
@@ -36,8 +38,9 @@ def test_add_list_remove(tmp_path: Path) -> None:
     code, out, _ = run(data, "add", str(src), "--format", "png", "--no-progress")
     assert code == 0, out
     assert "added image layer 'esp_1' (400 x 300 px, 0.5 m/px, zoom 0..1, png tiles)" in out
-    info = json.loads((data / "tiles" / "esp_1" / "pyramid.json").read_text())
-    assert info["format"] == "png" and info["width"] == 400
+    (build,) = (p.name for p in (data / "tiles" / "esp_1").iterdir())
+    info = json.loads((data / "tiles" / "esp_1" / build / "pyramid.json").read_text())
+    assert info["format"] == "png" and info["width"] == 400 and info["build"] == build
     dem = R.write_dem(tmp_path / "dtm.tif", h=300, w=400, res=0.5)
     code, out, _ = run(data, "add", str(dem), "--dem", "--style", "colour", "--name", "Gale DTM",
                        "--tile-size", "128", "--no-progress")
@@ -45,8 +48,8 @@ def test_add_list_remove(tmp_path: Path) -> None:
     code, out, _ = run(data, "list")
     assert code == 0
     lines = out.splitlines()
-    assert lines[1].startswith("esp_1") and lines[2].startswith("gale-dtm")
-    assert "400 x 300" in lines[2] and "Gale DTM" in lines[2]
+    assert lines[1].startswith("gale-dtm") and lines[2].startswith("esp_1")  # top first
+    assert "400 x 300" in lines[1] and "Gale DTM" in lines[1]
     code, out, _ = run(data, "remove", "gale-dtm")
     assert code == 0 and "removed layer 'gale-dtm'" in out
     assert not (data / "tiles" / "gale-dtm").exists()
@@ -80,6 +83,7 @@ def test_list_without_project(tmp_path: Path) -> None:
     assert code == 1 and "no rovermap project" in err
 
 
+@pytest.mark.slow
 def test_ctrl_c_leaves_nothing(tmp_path: Path) -> None:
     """SIGINT in the middle of a real build: exit 130, no pyramid.json, no temporaries."""
     noise = np.random.default_rng(0).integers(0, 255, (1, 4096, 4096), dtype=np.uint8)
@@ -92,7 +96,7 @@ def test_ctrl_c_leaves_nothing(tmp_path: Path) -> None:
     tiles = data / "tiles"
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline and proc.poll() is None:
-        if tiles.exists() and any(p.name.startswith(".noise.tmp-") for p in tiles.iterdir()):
+        if tiles.exists() and any(is_temp_name(p.name) for p in tiles.glob("*/*")):
             break
         time.sleep(0.02)
     time.sleep(0.3)
@@ -103,3 +107,16 @@ def test_ctrl_c_leaves_nothing(tmp_path: Path) -> None:
     assert "interrupted" in err
     assert list(tiles.iterdir()) == []
     assert not (tiles / "noise" / "pyramid.json").exists()
+
+
+def test_replace_rebuilds_under_the_same_id(tmp_path: Path) -> None:
+    data = tmp_path / "data"
+    src = R.write_geotiff(tmp_path / "ESP_1.tif", R.texture(100, 80, 1), res=0.5)
+    assert run(data, "add", str(src), "--no-progress")[0] == 0
+    (before,) = (p.name for p in (data / "tiles" / "esp_1").iterdir())
+    code, out, _ = run(data, "add", str(src), "--replace", "--format", "png", "--no-progress")
+    assert code == 0 and "rebuilt image layer 'esp_1'" in out and "png tiles" in out
+    (after,) = (p.name for p in (data / "tiles" / "esp_1").iterdir())
+    assert after != before and f"esp_1/{after}" in out
+    code, out, _ = run(data, "list")
+    assert len(out.splitlines()) == 2  # header + one layer, no esp_1-2

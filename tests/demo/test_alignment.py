@@ -37,7 +37,6 @@ def demo_root(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.fixture(scope="module")
 def demo(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    pytest.importorskip("rovermap.navcam")
     return demo_root(tmp_path_factory)
 
 

@@ -84,6 +84,7 @@ HAVE_PYRAMID = importlib.util.find_spec("rovermap.pyramid") is not None
 AFFINE_WARNING = "ignore:Use `@` matmul:PendingDeprecationWarning"
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not HAVE_PYRAMID, reason="rovermap.pyramid (tile pyramids) is not written yet")
 @pytest.mark.filterwarnings(AFFINE_WARNING)
 def test_build_end_to_end(tmp_path: Path) -> None:
@@ -95,7 +96,7 @@ def test_build_end_to_end(tmp_path: Path) -> None:
     kinds = {lay["kind"] for lay in p.layers()}
     assert kinds == {"image", "dem"}
     for lay in p.layers():
-        assert (p.tiles_dir / lay["id"] / "pyramid.json").exists()
+        assert (p.tiles_dir / lay["id"] / lay["info"]["build"] / "pyramid.json").exists()
     trav = p.traverse()
     assert trav is not None and len(trav) > 50
     tr = truth(root)
@@ -129,6 +130,7 @@ HAVE_NAVCAM = (importlib.util.find_spec("rovermap.navcam.synth") is not None
                and importlib.util.find_spec("rovermap.navcam.products") is not None)
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not (HAVE_PYRAMID and HAVE_NAVCAM),
                     reason="rovermap.pyramid / rovermap.navcam are not written yet")
 @pytest.mark.filterwarnings(AFFINE_WARNING)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from rovermap.demo.terrain import Terrain
 from rovermap.demo.traverse import (
@@ -83,6 +84,7 @@ def test_navcam_spacing_and_pairs(traverse: DemoTraverse) -> None:
     assert ((a[:, 1] - a[:, 0] > 0) & (a[:, 1] - a[:, 0] <= 360)).all()
 
 
+@pytest.mark.slow
 def test_long_counts() -> None:
     t = Terrain(0, 2048.0)
     tr = generate_traverse(t, seed=0, long=True)

@@ -164,8 +164,9 @@ def test_csv(project: Project, corrected, tmp_path: Path) -> None:
     site = project.require_site()
     with open(out, newline="") as fh:
         rows = list(csv.DictReader(fh))
-    assert list(rows[0]) == ["idx", "sol", "site", "drive", "x", "y", "lon", "lat", "pairs",
-                             "corrected"]
+    assert list(rows[0]) == ["idx", "sol", "site", "drive", "x", "y", "lon", "lat", "z", "pairs",
+                             "corrected", "location"]
+    assert [int(r["location"]) for r in rows] == [int(i in LOCATIONS) for i in range(9)]
     assert [int(r["idx"]) for r in rows] == list(range(9))
     assert [int(r["corrected"]) for r in rows] == [int(i in anchors) for i in range(9)]
     xy = np.array([[float(r["x"]), float(r["y"])] for r in rows])

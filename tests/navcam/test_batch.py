@@ -63,6 +63,7 @@ def add(root: Path, *args: str):
                                      *args], catch_exceptions=False)
 
 
+@pytest.mark.slow
 def test_add_builds_registers_and_resumes(project, clouds):
     (clouds / "broken_s1d39.ply").write_text("ply\nformat ascii 1.0\nend_header\n")
     np.savez(clouds / "lost.npz", points=np.zeros((1, 3)), intensity=np.zeros(1))
@@ -79,11 +80,13 @@ def test_add_builds_registers_and_resumes(project, clouds):
     assert sorted(ms) == [9, 19, 29]
     for point, m in ms.items():
         assert m["layer_id"] == f"mosaic-{point}"
-        info = json.loads((root / "tiles" / m["layer_id"] / "pyramid.json").read_text())
-        assert info == m["info"]
+        folder = root / "tiles" / m["layer_id"] / m["info"]["build"]
+        assert sorted(p.name for p in folder.parent.iterdir()) == [m["info"]["build"]]
+        info = json.loads((folder / "pyramid.json").read_text())
+        assert info == m["info"] and not (folder / "pending.json").exists()
         assert info["kind"] == "mosaic" and info["extent"] == [-15, -15, 15, 15]
         assert info["width"] == info["height"] == 3000 and info["resolution"] == 0.01
-        assert (root / "tiles" / m["layer_id"] / "0" / "0" / "0.webp").is_file()
+        assert (folder / "0" / "0" / "0.webp").is_file()
         with rasterio.open(root / m["dem_path"]) as ds:
             assert ds.dtypes == ("float32",) and ds.nodata == DEM_NODATA
             assert ds.shape == (1500, 1500) and ds.res == (0.02, 0.02)
@@ -159,6 +162,7 @@ def test_find_datasets_skips_camera_images(tmp_path):
         find_datasets([tmp_path / "none"])
 
 
+@pytest.mark.slow
 def test_pds3_dataset_end_to_end(project, tmp_path, write_xyz):
     """An XYZ product + its EFF image, located by its label, through the CLI."""
     point = 107  # site 3 drive 7
@@ -178,6 +182,7 @@ def test_pds3_dataset_end_to_end(project, tmp_path, write_xyz):
     assert valid.size > 1000 and np.allclose(valid, 0.2, atol=1e-6)
 
 
+@pytest.mark.slow
 def test_dem_export(project, clouds, tmp_path):
     assert add(project.root, str(clouds / "nav_s1d9.npz"), "--workers", "0").exit_code == 0
     out = tmp_path / "out" / "nine.tif"
@@ -202,7 +207,7 @@ def test_dem_export(project, clouds, tmp_path):
                        to=(float(x0) + 5.0, float(y0) - 2.0))
     assert location_position(project, 9) == pytest.approx((x0 + 5.0, y0 - 2.0))
     r = CliRunner().invoke(main, ["--data", str(project.root), "dem", "export", "9",
-                                  "-o", str(out)])
+                                  "-o", str(out), "--overwrite"])
     assert r.exit_code == 0, r.output
     with rasterio.open(out) as ds:
         assert ds.transform.c == pytest.approx(e + 5.0) and ds.transform.f == pytest.approx(n - 2)

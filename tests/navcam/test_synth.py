@@ -93,3 +93,39 @@ def test_bad_arguments():
         synthesize_cloud(h, a, (0, 0), 0, seed=0, size_px=1)
     with pytest.raises(InputError):
         synthesize_cloud(h, a, (0, 0), 0, seed=0, azimuth_range=(10, 10))
+
+
+def _sampler(h, a):
+    return lambda x, y: (h(x, y), a(x, y))
+
+
+def test_terrain_grids_match_the_exact_march(terrain):
+    """sample= (terrain grids, bilinear) gives the cloud of the exact march, within the
+    grids' cells: same coverage, the same DEM to a centimetre near the rover."""
+    h, a = terrain
+    kw = {"seed": 2, "size_px": 256, "n_outliers": 0}
+    exact, ie = synthesize_cloud(h, a, (0.0, 0.0), 0.0, **kw)
+    fast, i_f = synthesize_cloud(h, a, (0.0, 0.0), 0.0, sample=_sampler(h, a), **kw)
+    assert abs(len(fast) - len(exact)) < 0.01 * len(exact)
+    ge, gf = dem.height_map(exact), dem.height_map(fast)
+    both = np.isfinite(ge) & np.isfinite(gf)
+    assert both.sum() > 0.95 * np.isfinite(ge).sum()
+    rows, cols = np.indices(ge.shape)
+    near = both & (np.hypot(rows - 750, cols - 750) * 0.02 < 5.0)
+    assert np.median(np.abs(ge - gf)[near]) < 0.01
+    # the rock at (3, 0) still hides the ground behind it and is bright
+    x, y = fast[:, 0], fast[:, 1]
+    assert (((x > 3.5) & (x < 4.0) & (np.abs(y) < 0.1)).sum()) == 0
+    assert i_f[np.hypot(x - 3.0, y) < 0.2].mean() > 0.7
+    assert abs(float(i_f.mean()) - float(ie.mean())) < 0.01
+
+
+def test_terrain_grids_partial_panorama_deterministic(terrain):
+    h, a = terrain
+    kw = {"seed": 7, "size_px": 96, "azimuth_range": (30.0, 120.0), "sample": _sampler(h, a)}
+    p1, i1 = synthesize_cloud(h, a, (1.0, -2.0), 45.0, **kw)
+    p2, i2 = synthesize_cloud(h, a, (1.0, -2.0), 45.0, workers=2, **kw)
+    np.testing.assert_array_equal(p1, p2)
+    np.testing.assert_array_equal(i1, i2)
+    az = (np.degrees(np.arctan2(p1[:, 0], p1[:, 1])) - 45.0) % 360
+    assert az.min() >= 29.9 and az.max() <= 120.1

@@ -22,6 +22,7 @@ from rovermap.overlay import (
 )
 from rovermap.overlay.index import MapGrid
 from rovermap.project import Project
+from rovermap.server.tiles import TileStore
 
 from .conftest import TS
 
@@ -92,9 +93,12 @@ def test_overlay_plan_cache_reorder_and_drag(tmp_path: Path, one_tile_mosaic: Ma
     proj, pos = _project(tmp_path, one_tile_mosaic)
     d = overlay_plan(proj, 0, 0, 0, pos, grid=GRID)
     assert [(t["point"], t["z"], t["x"], t["y"]) for t in d["tiles"]] == [(1, 0, 0, 0)]
-    assert d["tiles"][0]["url"] == "/tiles/mosaic-1/0/0/0.png" and not d["cached"]
-    # the client can fetch every planned tile
-    assert all((proj.tiles_dir / t["url"].removeprefix("/tiles/")).exists() for t in d["tiles"])
+    # build 0: the fixture's pyramids predate build ids (rovermap.layers.LEGACY_BUILD)
+    assert d["tiles"][0]["url"] == "/tiles/mosaic-1/0/0/0/0.png" and not d["cached"]
+    # the client can fetch every planned tile (the server's tile path resolves to a file)
+    store = TileStore(proj.tiles_dir)
+    got = [store.resolve(t["url"]) for t in d["tiles"]]
+    assert all(r is not None and Path(r[1]).exists() for r in got)
     assert overlay_plan(proj, 0, 0, 0, pos, grid=GRID)["cached"]
     far = overlay_plan(proj, 0, 2, 0, pos, grid=GRID)           # mosaic 2, 32 m east
     assert [t["point"] for t in far["tiles"]] == [2]

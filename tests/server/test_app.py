@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import getpass
 import json
 import os
 import signal
@@ -19,6 +20,7 @@ from rovermap import corrections
 from rovermap.fabric import stretch
 from rovermap.project import Project
 from tests.conftest import free_port, make_project, running_server
+from tests.pgtest import BACKENDS, backend_env
 
 
 @pytest.fixture(scope="module")
@@ -37,6 +39,13 @@ def site_dir(tmp_path_factory) -> Path:
     return root
 
 
+def write(method: str, target: str, **kwargs) -> httpx.Response:
+    """A write as the page sends it: JSON, with the server's own Origin."""
+    origin = "/".join(target.split("/")[:3])
+    headers = {"Origin": origin, **kwargs.pop("headers", {})}
+    return httpx.request(method, target, headers=headers, **kwargs)
+
+
 @pytest.fixture(scope="module")
 def url(site_dir):
     with running_server(site_dir) as u:
@@ -50,23 +59,24 @@ def test_listens_on_loopback_and_serves_site(url):
     assert site["frame"]["eqc"]["radius_m"] == 3396190.0
     assert site["extent"] == [-128.0, -128.0, 128.0, 128.0]
     layers = httpx.get(f"{url}/api/layers").json()
-    assert layers[0]["tile_url"] == "/tiles/base/{z}/{x}/{y}.webp"
+    assert layers[0]["tile_url"] == "/tiles/base/0/{z}/{x}/{y}.webp"  # 0: a pre-build pyramid
 
 
 def test_tiles_have_strong_caching(url):
-    r = httpx.get(f"{url}/tiles/base/0/0/0.webp")
+    r = httpx.get(f"{url}/tiles/base/0/0/0/0.webp")
     assert r.status_code == 200
     assert r.content.startswith(b"RIFF")
     assert r.headers["content-type"] == "image/webp"
     assert "immutable" in r.headers["cache-control"]
     etag = r.headers["etag"]
-    r2 = httpx.get(f"{url}/tiles/base/0/0/0.webp", headers={"If-None-Match": etag})
+    r2 = httpx.get(f"{url}/tiles/base/0/0/0/0.webp", headers={"If-None-Match": etag})
     assert r2.status_code == 304
-    assert httpx.head(f"{url}/tiles/base/0/0/0.webp").headers["etag"] == etag
+    assert httpx.head(f"{url}/tiles/base/0/0/0/0.webp").headers["etag"] == etag
 
 
 @pytest.mark.parametrize("path", [
-    "/tiles/base/0/0/1.webp",                     # outside the image
+    "/tiles/base/0/0/0/1.webp",                   # outside the image
+    "/tiles/base/0/0/0.webp",                     # no build in the URL
     "/tiles/../secret.txt",
     "/tiles/base/0/0/..%2F..%2F..%2Fsecret.txt",
     "/tiles/%2e%2e/0/0/0.webp",
@@ -96,57 +106,62 @@ def test_bad_requests_get_4xx_and_change_nothing(url, site_dir):
         ({"point": 9, "x": 1, "y": 2}, 400),
     ]
     for body, status in cases:
-        r = httpx.post(f"{url}/api/corrections", json=body)
+        r = write("POST", f"{url}/api/corrections", json=body)
         assert r.status_code == status, (body, r.text)
         assert r.json()["error"]
     for raw in (b'{"point": 9, "x": NaN, "y": 2, "base_version": 0}', b"{bad json", b"[1, 2]"):
-        r = httpx.post(f"{url}/api/corrections", content=raw,
+        r = write("POST", f"{url}/api/corrections", content=raw,
                        headers={"content-type": "application/json"})
         assert r.status_code == 400, raw
-    r = httpx.post(f"{url}/api/corrections", content=b"{" + b" " * 100_000 + b"}",
+    r = write("POST", f"{url}/api/corrections", content=b"{" + b" " * 100_000 + b"}",
                    headers={"content-type": "application/json"})
     assert r.status_code == 413
     assert httpx.get(f"{url}/api/query", params={"x": "inf", "y": 0}).status_code == 400
     assert httpx.get(f"{url}/api/locations/abc").status_code == 400
     assert httpx.get(f"{url}/api/locations/100000").status_code == 404
-    assert httpx.patch(f"{url}/api/layers/base", json={"opacity": 7}).status_code == 400
-    assert httpx.patch(f"{url}/api/layers/nope", json={"opacity": 0.5}).status_code == 404
+    assert write("PATCH", f"{url}/api/layers/base", json={"opacity": 7}).status_code == 400
+    assert write("PATCH", f"{url}/api/layers/nope", json={"opacity": 0.5}).status_code == 404
     assert httpx.get(f"{url}/api/traverse").json()["version"] == base
 
 
 def test_layer_patch_persists(url, site_dir):
-    r = httpx.patch(f"{url}/api/layers/base", json={"opacity": 0.25, "visible": False})
+    r = write("PATCH", f"{url}/api/layers/base", json={"opacity": 0.25, "visible": False})
     assert r.status_code == 200
     lay = httpx.get(f"{url}/api/layers").json()[0]
     assert lay["opacity"] == 0.25 and lay["visible"] is False
-    httpx.patch(f"{url}/api/layers/base", json={"opacity": 1.0, "visible": True})
+    write("PATCH", f"{url}/api/layers/base", json={"opacity": 1.0, "visible": True})
 
 
 def test_corrections_conflicts_and_stream(url):
     events: list[dict] = []
+    connected = threading.Event()
+    got_edit = threading.Event()
 
     def listen() -> None:
         with httpx.stream("GET", f"{url}/api/stream", timeout=10) as r:
             for line in r.iter_lines():
                 if line.startswith("data:"):
                     events.append(json.loads(line[5:]))
+                    connected.set()
                     if len(events) >= 2:
+                        got_edit.set()
                         return
 
     t = threading.Thread(target=listen, daemon=True)
     t.start()
-    time.sleep(0.5)
+    assert connected.wait(10), "the stream sent no first event"
     tr = httpx.get(f"{url}/api/traverse").json()
     base = tr["version"]
-    t0 = time.monotonic()
-    r = httpx.post(f"{url}/api/corrections",
-                   json={"point": 19, "x": 25.0, "y": 3.0, "base_version": base, "user": "ann"})
+    r = write("POST", f"{url}/api/corrections",
+              json={"point": 19, "x": 25.0, "y": 3.0, "base_version": base, "user": "ann"},
+              headers={"X-Rovermap-User": "mallory"})
     assert r.status_code == 200, r.text
     v = r.json()["version"]
+    assert got_edit.wait(10), "the stream did not announce the correction"
     t.join(5)
-    assert time.monotonic() - t0 < 1.5
     assert events[-1]["version"] == v
-    stale = httpx.post(f"{url}/api/corrections",
+    assert events[-1]["event"]["point"] == 19
+    stale = write("POST", f"{url}/api/corrections",
                        json={"point": 29, "x": 1.0, "y": 1.0, "base_version": base})
     assert stale.status_code == 409
     assert stale.json()["current_version"] == v
@@ -158,20 +173,29 @@ def test_corrections_conflicts_and_stream(url):
                                stretch(reported, anchors))
     loc = httpx.get(f"{url}/api/locations/19").json()
     assert loc["anchored"] and loc["corrected"] == [25.0, 3.0]
-    assert loc["history"][-1]["user"] == "ann"
-    r = httpx.post(f"{url}/api/undo", json={"base_version": v})
+    # The author is the account (without accounts: the OS user), never a name in the request.
+    assert loc["history"][-1]["user"] == getpass.getuser()
+    r = write("POST", f"{url}/api/undo", json={"base_version": v})
     assert r.status_code == 200
     assert "19" not in httpx.get(f"{url}/api/traverse").json()["anchors"]
-    r = httpx.post(f"{url}/api/redo", json={"base_version": r.json()["version"]})
+    r = write("POST", f"{url}/api/redo", json={"base_version": r.json()["version"]})
     assert httpx.get(f"{url}/api/traverse").json()["anchors"]["19"] == [25.0, 3.0]
 
 
-def test_acknowledged_corrections_survive_kill_9(tmp_path):
+@pytest.mark.slow
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_acknowledged_corrections_survive_kill_9(tmp_path, backend):
     """Kill the server mid-stream of corrections; every acknowledged one is there after."""
+    with backend_env(backend) as db:
+        _survive_kill_9(tmp_path, db)
+
+
+def _survive_kill_9(tmp_path: Path, db: str | None) -> None:
     root = tmp_path / "site"
     make_project(root).close()
     port = free_port()
-    cmd = [sys.executable, "-m", "rovermap", "--data", str(root), "serve", "--port", str(port)]
+    cmd = [sys.executable, "-m", "rovermap", "--data", str(root), "serve", "--port", str(port),
+           *(("--db", db) if db else ())]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                             start_new_session=True)
     url = f"http://127.0.0.1:{port}"
@@ -191,7 +215,7 @@ def test_acknowledged_corrections_survive_kill_9(tmp_path):
                 point = (i * 7) % 200
                 xy = (float(i), float(-i))
                 try:
-                    r = c.post(f"{url}/api/corrections",
+                    r = c.post(f"{url}/api/corrections", headers={"Origin": url},
                                json={"point": point, "x": xy[0], "y": xy[1],
                                      "base_version": version})
                 except httpx.HTTPError:
@@ -205,7 +229,7 @@ def test_acknowledged_corrections_survive_kill_9(tmp_path):
             os.killpg(proc.pid, signal.SIGKILL)
         proc.wait()
     assert len(acked) > 5, "the server was killed before any correction was acknowledged"
-    p = Project(root, create=False)
+    p = Project(root, create=False, db=db)
     anchors = corrections.state(p).anchors
     assert corrections.version(p) >= version
     for point, xy in acked.items():

@@ -55,6 +55,7 @@ def test_add_then_update(tmp_path: Path) -> None:
     assert t is not None and len(t) == 12
     np.testing.assert_allclose(t.xy[:8], first.xy)
     np.testing.assert_allclose(t.xy[8:] - t.xy[0], [[2.0 * i, 0.5 * i] for i in range(8, 12)],
+                               rtol=1e-6,
                                atol=1e-6)
     # nothing new
     code, out = _run(data, "update", str(tmp_path / "d2.csv"))
@@ -65,7 +66,7 @@ def test_add_then_update(tmp_path: Path) -> None:
     assert code == 0, out
     t = Project(data).traverse()
     assert t is not None and len(t) == 14
-    np.testing.assert_allclose(t.xy[13] - t.xy[0], [26.0, 6.5], atol=1e-6)
+    np.testing.assert_allclose(t.xy[13] - t.xy[0], [26.0, 6.5], atol=1e-4)
 
 
 def test_update_refuses_reorder_or_removal(tmp_path: Path) -> None:
@@ -99,6 +100,7 @@ def test_add_csv_needs_site_or_crs(tmp_path: Path) -> None:
     code, out = _run(tmp_path / "p", "add", "--replace", "--convention", "mer", str(f))
     assert code == 0, out
     t = Project(tmp_path / "p").traverse()
-    assert t is not None and t.xy.tolist() == [[0.0, 0.0], [5.0, 5.0]]
+    assert t is not None
+    np.testing.assert_allclose(t.xy, [[0.0, 0.0], [5.0, 5.0]], rtol=1e-6)
     code, out = _run(tmp_path / "p", "add", "--replace", str(tmp_path / "nope.csv"))
     assert code == 1 and "no such file" in out

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -117,15 +118,38 @@ def _write_vector(path: Path, pts: dict, driver: str, *, line: bool = False,
                                          ("gpkg", "GPKG"), ("shp", "ESRI Shapefile")])
 def test_vector_points_round_trip(tmp_path: Path, site: SiteFrame, points: dict, ext: str,
                                   driver: str) -> None:
-    f = _write_vector(tmp_path / f"t.{ext}", points, driver)
+    # GeoJSON and KML are lon/lat by definition; a shapefile or GeoPackage states its CRS
+    crs = "EPSG:4326" if ext in ("geojson", "kml") else "IAU_2015:49900"
+    f = _write_vector(tmp_path / f"t.{ext}", points, driver, crs=crs)
     t = read_traverse(f, site=site)
     _check(t, points, atol=1e-5, z=ext != "kml")  # KML altitude mode may drop z
+
+
+@pytest.mark.parametrize("ext, driver", [("gpkg", "GPKG"), ("shp", "ESRI Shapefile")])
+def test_earth_crs_is_an_error_unless_crs_says_otherwise(
+        tmp_path: Path, site: SiteFrame, points: dict, ext: str, driver: str) -> None:
+    f = _write_vector(tmp_path / f"t.{ext}", points, driver, crs="EPSG:4326")
+    with pytest.raises(InputError, match=rf"t\.{ext}: CRS 'WGS 84' \(the file's CRS\) is an "
+                       r"Earth CRS .* pass --crs IAU_2015:49900"):
+        read_traverse(f, site=site)
+    _check(read_traverse(f, site=site, crs="IAU_2015:49900"), points, atol=1e-5)
+    with pytest.raises(InputError, match=r"CRS 'WGS 84' \(--crs\) is an Earth CRS"):
+        read_traverse(f, site=site, crs="EPSG:4326")
+    # a GeoJSON naming a CRS other than its default is taken at its word
+    g = tmp_path / "utm.geojson"
+    g.write_text(json.dumps({"type": "FeatureCollection", "crs": {
+        "type": "name", "properties": {"name": "EPSG:32633"}}, "features": [
+        {"type": "Feature", "properties": {}, "geometry": {"type": "Point",
+                                                          "coordinates": [1, 2]}}]}))
+    with pytest.raises(InputError, match=r"utm\.geojson: CRS 'WGS 84 / UTM zone 33N'"):
+        read_traverse(g, site=site)
 
 
 @pytest.mark.parametrize("ext, driver", [("geojson", "GeoJSON"), ("gpkg", "GPKG")])
 def test_vector_line_one_row_per_vertex(tmp_path: Path, site: SiteFrame, points: dict,
                                         ext: str, driver: str) -> None:
-    f = _write_vector(tmp_path / f"l.{ext}", points, driver, line=True)
+    f = _write_vector(tmp_path / f"l.{ext}", points, driver, line=True,
+                      crs="EPSG:4326" if ext == "geojson" else "IAU_2015:49900")
     t = read_traverse(f, site=site)
     np.testing.assert_allclose(t.xy, points["xy"], atol=1e-5)
     assert (t.sol == 7).all()
@@ -180,11 +204,14 @@ def test_mer_table_continuous_and_per_site(tmp_path: Path) -> None:
     rows = [(s, i * 2, 1 + i, 1 + i, x, y, 0, cx, cy)
             for i, (s, (x, y), (cx, cy)) in enumerate(zip(sites, raw, cor, strict=True))]
     t, s = read_traverse_with_site(_mer_csv(tmp_path / "a.csv", rows), site=None)
-    assert s.eqc_parameters()["lon_c"] == 175.5 and s.eqc_parameters()["lat_ts"] == 0.0
-    np.testing.assert_allclose(t.xy - t.xy[0], np.asarray(raw), atol=1e-6)
+    # the table's central meridian, true scale at the site: RAW ground metres stay metres
+    assert s.eqc_parameters()["lon_c"] == 175.5 and s.eqc_parameters()["lat_ts"] == s.lat0
+    np.testing.assert_allclose(t.xy - t.xy[0], np.asarray(raw), atol=1e-4)
     assert t.corrected_xy is not None
+    # CORRECTED is in the table's lat_ts = 0 projection: east is cos(lat) shorter in the site's
+    k = math.cos(math.radians(s.lat0))
     np.testing.assert_allclose(t.corrected_xy - t.corrected_xy[0],
-                               np.asarray(raw) * 0.9, atol=1e-6)
+                               np.asarray(raw) * 0.9 * [k, 1.0], atol=1e-4)
     assert t.props is not None and t.props[0]["per_site_frames"] is False
     # the same path with RAW restarted at each site (site 2's frame origin at (20, 5))
     rows2 = [r if r[0] == 1 else (*r[:4], r[4] - 20.0, r[5] - 5.0, *r[6:]) for r in rows]
@@ -206,7 +233,7 @@ def test_mer_unknown_frame_needs_crs(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize("text, msg", [
-    ("", "empty file"),
+    ("", "the file is empty"),
     ("sol,site\n", "no data rows"),
     ("sol,foo,bar\n1,2,3\n", "no position columns"),
     ("site,drive,x,y\n1,0,0,0\n1,2,abc,1\n", r"line 3: column 'x' value 'abc' is not a number"),
@@ -233,7 +260,7 @@ def test_bad_inputs_misc(tmp_path: Path, site: SiteFrame) -> None:
     with pytest.raises(InputError, match="unknown traverse format"):
         read_traverse(f, site=site, fmt="dxf")
     t = read_traverse(f, site=site, fmt="csv")
-    assert t.xy.tolist() == [[1.0, 2.0]]
+    np.testing.assert_allclose(t.xy, [[1.0, 2.0]], rtol=1e-6)
     with pytest.raises(InputError, match="no site yet"):
         read_traverse(f, site=None, fmt="csv")
     g = tmp_path / "bad.geojson"

@@ -22,17 +22,24 @@ def test_spirit_table() -> None:
     t, site = read_traverse_with_site(CSV, site=None)
     assert len(t) == 8804
     eqc = site.eqc_parameters()
-    assert eqc is not None and eqc["lon_c"] == 175.5 and eqc["lat_ts"] == 0.0
+    # CORRECTED's central meridian; true scale at the site (not CORRECTED's lat_ts = 0)
+    assert eqc is not None and eqc["lon_c"] == 175.5 and eqc["lat_ts"] == site.lat0
     assert abs(site.lat0 - -14.5658281876601) < 1e-9
     assert t.corrected_xy is not None and np.isfinite(t.corrected_xy).all()
     # the reported path starts where the team put the landing and is the RAW path
     np.testing.assert_allclose(t.xy[0], t.corrected_xy[0], atol=1e-6)
     raw = np.array([p["raw"][:2] for p in t.props or []])
-    np.testing.assert_allclose(t.xy - t.xy[0], raw - raw[0], atol=1e-6)
+    # every drive is as long on Mars' sphere as the rover measured it (issue 10 item 3)
+    steps = np.hypot(*np.diff(raw, axis=0).T)
+    ground = site.ground_distance(t.xy[:-1, 0], t.xy[:-1, 1], t.xy[1:, 0], t.xy[1:, 1])
+    k = steps > 1.0
+    assert k.sum() > 700
+    assert np.abs(ground[k] / steps[k] - 1).max() < 1e-3
     assert t.props is not None and t.props[0]["per_site_frames"] is False
-    # drift of the reported path at the end of the mission: ~169 m
+    # drift of the reported path at the end of the mission: ~263 m with RAW as ground metres
+    # (169 m when RAW was read as the table's lat_ts = 0 metres, 3.3 % long east)
     drift = float(np.hypot(*(t.xy[-1] - t.corrected_xy[-1])))
-    assert 160 < drift < 180
+    assert 250 < drift < 280
     assert t.site.min() == 0 and t.site.max() == 138 and t.sol.max() == 2169
     assert t.props[-1]["end_sol"] == 2209
     # sites.csv places the site starts at these lat/lon (to the table's 1 cm rounding)

@@ -2,10 +2,14 @@
  * @module details
  * The location details panel (`GET /api/locations/{idx}`): sol, site/drive, stereo pairs,
  * reported and corrected position (both ways), the correction history, observations and plans;
- * typed position entry (site metres or lon/lat), reset, and "Show only this mosaic".
+ * typed position entry (site metres or lon/lat), reset, and "Show only this mosaic"; with a
+ * {@link module:proposals} controller, "Suggest position" / "Suggest all" and the open
+ * suggestion's accept / reject.
  */
 import { siteToLonLat, lonLatToSite } from './coords.js';
 import { formatSite, formatLonLat } from './format.js';
+
+/** @typedef {import('./api/types.js').LocationDetails} LocationDetails */
 
 /**
  * @typedef {Object} DetailsCallbacks
@@ -46,12 +50,14 @@ export class DetailsPanel {
     this.element = element;
     this.frame = frame;
     this.cb = callbacks;
-    /** @type {any} The location shown. */
+    /** @type {LocationDetails | null} The location shown. */
     this.loc = null;
     /** @type {boolean} "Show only this mosaic" state, kept across reloads. */
     this.only = false;
-    /** @type {any} A refresh that waits until the user stops typing in the panel. */
+    /** @type {LocationDetails | null} A refresh that waits until the user stops typing. */
     this.pending_ = null;
+    /** @type {import('./proposals.js').ProposalsController | null} Position suggestions. */
+    this.proposals = null;
     element.addEventListener('focusout', (e) => {
       const to = /** @type {FocusEvent} */ (e).relatedTarget;
       if (this.pending_ && !(to instanceof Node && element.contains(to))) {
@@ -70,7 +76,7 @@ export class DetailsPanel {
 
   /**
    * Show a location.
-   * @param {any} loc  `GET /api/locations/{idx}`.
+   * @param {LocationDetails} loc  `GET /api/locations/{idx}`.
    */
   show(loc) {
     if (this.loc && this.loc.idx === loc.idx && this.typing) {
@@ -158,6 +164,9 @@ export class DetailsPanel {
         el('label', { class: 'rm-only' }, [cb, ' Show only this mosaic']), ' ', front, ' ', back,
       ]));
     }
+    if (loc.mosaic && this.proposals) {
+      parts.push(suggestion(loc.idx, this.proposals));
+    }
     const hist = el('ol', { class: 'd-history' });
     for (const h of loc.history || []) {
       const to = h.to ? formatSite(h.to[0], h.to[1]) : '—';
@@ -187,8 +196,51 @@ export class DetailsPanel {
 }
 
 /**
+ * The "Suggested position" block: the open suggestion (position, heading, confidence; accept or
+ * reject) and the buttons that ask for one.
+ * @param {number} idx
+ * @param {import('./proposals.js').ProposalsController} pc
+ * @returns {HTMLElement}
+ */
+function suggestion(idx, pc) {
+  const box = el('div', { class: 'rm-suggest' });
+  const p = pc.get(idx);
+  const running = !!pc.batch && pc.batch.running;
+  if (p) {
+    const verdict = p.confident ? 'confident' : 'no confident match';
+    const heading = p.heading_deg === null ? '' :
+      `, heading ${p.heading_deg.toFixed(1)}° (${(p.rotation_deg ?? 0) >= 0 ? '+' : ''}` +
+      `${(p.rotation_deg ?? 0).toFixed(1)}°)`;
+    box.append(el('p', { class: 'd-suggestion' }, [
+      `${formatSite(p.x, p.y)}${heading}: ${Math.round(p.confidence * 100)} % (${verdict})`]));
+    const accept = el('button', { type: 'button', class: 'd-accept',
+      title: 'Move the location here (an ordinary correction you can undo)' }, ['Accept']);
+    accept.addEventListener('click', () => pc.accept(idx));
+    const reject = el('button', { type: 'button', class: 'd-reject',
+      title: 'Hide this suggestion' }, ['Reject']);
+    reject.addEventListener('click', () => pc.reject(idx));
+    box.append(accept, ' ', reject, ' ');
+  }
+  const one = el('button', { type: 'button', class: 'd-suggest',
+    title: 'Register this mosaic to the basemap and suggest where it is' },
+  ['Suggest position']);
+  one.addEventListener('click', () => {
+    /** @type {HTMLButtonElement} */ (one).disabled = true;
+    one.textContent = 'Suggesting…';
+    pc.suggest(idx);
+  });
+  const all = el('button', { type: 'button', class: 'd-suggest-all',
+    title: 'Suggest positions for every location with a mosaic' },
+  [running && pc.batch ? `Suggesting ${pc.batch.done} / ${pc.batch.total}…` : 'Suggest all']);
+  /** @type {HTMLButtonElement} */ (all).disabled = running;
+  all.addEventListener('click', () => pc.suggestAll());
+  box.append(one, ' ', all);
+  return el('div', {}, [el('h3', {}, ['Suggested position']), box]);
+}
+
+/**
  * One line of text for a metadata record.
- * @param {any} data
+ * @param {unknown} data
  * @returns {string}
  */
 export function describe(data) {

@@ -131,19 +131,22 @@ export class LocationDrag extends PointerInteraction {
    * @param {import('./traverse.js').TraverseView} view
    * @param {Rebender} rebender
    * @param {(idx: number, x: number, y: number) => void} onDrop
+   * @param {(dragging: boolean) => void} [onDragging]  A drag started (true) or ended (false);
+   *   also dispatched as 'dragstart' / 'dragend' events.
    */
-  constructor(view, rebender, onDrop) {
+  constructor(view, rebender, onDrop, onDragging = () => {}) {
     super();
     this.tview = view;
     this.rebender = rebender;
     this.onDrop = onDrop;
+    this.onDragging = onDragging;
     /** @type {number[]} Offset from the pointer to the location at the press. */
     this.offset_ = [0, 0];
     this.moved_ = false;
   }
 
   /**
-   * @param {import('ol/MapBrowserEvent.js').default<any>} e
+   * @param {import('ol/MapBrowserEvent.js').default<PointerEvent>} e
    * @returns {boolean}
    */
   handleDownEvent(e) {
@@ -157,23 +160,24 @@ export class LocationDrag extends PointerInteraction {
     this.offset_ = [p[0] - e.coordinate[0], p[1] - e.coordinate[1]];
     this.moved_ = false;
     this.rebender.begin(idx);
-    this.getMap()?.getTargetElement().classList.add('rm-dragging');
+    this.getMap()?.getTargetElement()?.classList.add('rm-dragging');
+    this.onDragging(true);
     this.dispatchEvent('dragstart');
     return true;
   }
 
-  /** @param {import('ol/MapBrowserEvent.js').default<any>} e */
+  /** @param {import('ol/MapBrowserEvent.js').default<PointerEvent>} e */
   handleDragEvent(e) {
     this.moved_ = true;
     this.rebender.request(e.coordinate[0] + this.offset_[0], e.coordinate[1] + this.offset_[1]);
   }
 
   /**
-   * @param {import('ol/MapBrowserEvent.js').default<any>} e
+   * @param {import('ol/MapBrowserEvent.js').default<PointerEvent>} e
    * @returns {boolean}
    */
   handleUpEvent(e) {
-    this.getMap()?.getTargetElement().classList.remove('rm-dragging');
+    this.getMap()?.getTargetElement()?.classList.remove('rm-dragging');
     if (!this.moved_) {
       this.rebender.cancel();
     } else {
@@ -183,6 +187,7 @@ export class LocationDrag extends PointerInteraction {
       const [x, y] = this.rebender.end();
       this.onDrop(idx, x, y);
     }
+    this.onDragging(false);
     this.dispatchEvent('dragend');
     return false;
   }

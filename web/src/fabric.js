@@ -56,6 +56,11 @@ export function withStart(reported, idx, xy) {
   return { idx: outIdx, xy: outXy };
 }
 
+/**
+ * 3x^2 - 2x^3 of x clipped to [0, 1].
+ * @param {number} x
+ * @returns {number}
+ */
 function smoothstep(x) {
   const c = x < 0 ? 0 : x > 1 ? 1 : x;
   return c * c * (3 - 2 * c);

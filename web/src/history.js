@@ -87,7 +87,7 @@ export class NudgeBuffer {
     this.current = null;
     /** @type {[number, number]} Sum of the nudges so far, rounded to 0.1 mm. */
     this.offset = [0, 0];
-    /** @type {any} */
+    /** @type {ReturnType<typeof setTimeout> | null} */
     this.timer_ = null;
   }
 

@@ -2,6 +2,9 @@
  * @module layers
  * One `ol/layer/Tile` per layer of `GET /api/layers` (a TileGrid built from its pyramid.json)
  * and the layer list: visibility, opacity and order, persisted with `PATCH /api/layers/{id}`.
+ * Below the basemaps the list shows the map's own layers (issue 10 item 6): the traverse, its
+ * locations, the reference path, places, mosaics and the graticule, with visibility and
+ * opacity (kept in this browser, `localStorage`); with no basemap it says how to add one.
  */
 import TileLayer from 'ol/layer/Tile.js';
 import { StillTileLayer } from './still.js';
@@ -10,12 +13,42 @@ import TileGrid from 'ol/tilegrid/TileGrid.js';
 import { gridOptions } from './tilegrid.js';
 import * as api from './api/client.js';
 
+/** @typedef {import('./api/types.js').LayerEntry} LayerEntry */
+/** @typedef {import('./tilegrid.js').PyramidInfo} PyramidInfo */
+/** @typedef {TileLayer<import('ol/source/Tile.js').default>} AnyTileLayer  A tile layer. */
+
+/**
+ * What the layers panel needs of a map layer it lists besides the basemaps: an `ol` layer, or
+ * a part of one (the traverse's locations).
+ * @typedef {Object} OverlayLike
+ * @property {() => boolean} getVisible
+ * @property {(v: boolean) => void} setVisible
+ * @property {() => number} getOpacity
+ * @property {(v: number) => void} setOpacity
+ */
+
+/**
+ * A row of the overlays section.
+ * @typedef {Object} OverlayEntry
+ * @property {string} id
+ * @property {string} name
+ * @property {OverlayLike} layer
+ */
+
+/** Where visibility/opacity of the overlays are kept in this browser. */
+export const OVERLAY_STORAGE = 'rovermap.overlays';
+
+/** The hint shown when the project has no basemap. */
+export const NO_BASEMAP_HINT = 'No basemap yet: add one with `rovermap basemap add IMAGE` ' +
+  '(a GeoTIFF, JPEG 2000 or PDS image; --dem for heights). The lat/lon graticule shows ' +
+  'where things are meanwhile.';
+
 /** Class name of the basemap layers' canvas container (shared by them alone). */
 export const BASEMAP_CLASS = 'rm-basemap';
 
 /**
  * A tile source for a pyramid.
- * @param {any} info           The pyramid.json.
+ * @param {PyramidInfo} info   The pyramid.json.
  * @param {string} url         The `{z}/{x}/{y}` URL template.
  * @param {import('ol/proj/Projection.js').default} projection
  * @param {number} [dx=0]      Shift (mosaics are stored relative to their location).
@@ -36,7 +69,7 @@ export function pyramidSource(info, url, projection, dx = 0, dy = 0) {
 /**
  * Turn off image smoothing when the view is zoomed in past one screen pixel per layer pixel
  * (basemap pixels stay crisp above 100 %).
- * @param {TileLayer<any>} layer
+ * @param {AnyTileLayer} layer
  * @param {number} fullResolution  The layer's metres per pixel at its finest level.
  */
 export function crispWhenMagnified(layer, fullResolution) {
@@ -51,7 +84,7 @@ export function crispWhenMagnified(layer, fullResolution) {
 
 /**
  * Build the tile layer of one `/api/layers` entry.
- * @param {any} entry  `{id, name, kind, position, visible, opacity, info, tile_url}`.
+ * @param {LayerEntry} entry  `{id, name, kind, position, visible, opacity, info, tile_url}`.
  * @param {import('ol/proj/Projection.js').default} projection
  * @param {import('./still.js').StillGroup} group  The basemap layers' shared canvas, kept
  *   as it is on frames where none of them changed (a traverse drag).
@@ -76,13 +109,24 @@ export function tileLayer(entry, projection, group) {
 }
 
 /**
+ * `/api/layers` entries bottom first (lowest `position`, drawn first).  The API lists them top
+ * first, as the layer panel and `rovermap basemap list` do; a higher `position` is drawn above.
+ * @template {{position: number}} T
+ * @param {T[]} entries
+ * @returns {T[]}
+ */
+export function bottomFirst(entries) {
+  return [...entries].sort((a, b) => a.position - b.position);
+}
+
+/**
  * The layer list panel.  Rows are drawn top layer first.
  */
 export class LayerList {
   /**
    * @param {HTMLElement} element  Where the list goes.
-   * @param {any[]} entries        `/api/layers`, bottom first.
-   * @param {Map<string, TileLayer<any>>} byId
+   * @param {LayerEntry[]} entries  `/api/layers` (top first; rows are sorted by position).
+   * @param {Map<string, AnyTileLayer>} byId
    * @param {(msg: string) => void} onError
    */
   constructor(element, entries, byId, onError) {
@@ -90,6 +134,46 @@ export class LayerList {
     this.entries = entries.map((e) => ({ ...e }));
     this.byId = byId;
     this.onError = onError;
+    /** @type {OverlayEntry[]} The map's own layers, in the order they were added. */
+    this.overlays = [];
+    this.render();
+  }
+
+  /**
+   * List the map's own layers (those with the property `overlay`, and the `sublayers` they
+   * carry, e.g. the traverse's locations) as they are added to `map`.
+   * @param {import('ol/Map.js').default} map
+   */
+  watch(map) {
+    const consider = (/** @type {import('ol/layer/Base.js').default} */ l) => {
+      if (l.get('overlay') || l.get('kind') === 'mosaics') {
+        const name = l.get('kind') === 'mosaics' ? 'Navcam mosaics' : l.get('name');
+        this.addOverlay({ id: String(l.get('id')), name: String(name ?? l.get('id')),
+          layer: l });
+      }
+      const subs = /** @type {OverlayEntry[] | undefined} */ (l.get('sublayers'));
+      for (const sub of subs ?? []) {
+        this.addOverlay(sub);
+      }
+    };
+    map.getLayers().forEach(consider);
+    map.getLayers().on('add', (e) => consider(e.element));
+  }
+
+  /**
+   * Add a row for one of the map's own layers (once per id); apply its saved state.
+   * @param {OverlayEntry} entry
+   */
+  addOverlay(entry) {
+    if (this.overlays.some((o) => o.id === entry.id)) {
+      return;
+    }
+    const saved = loadOverlayState()[entry.id];
+    if (saved) {
+      entry.layer.setVisible(saved.visible);
+      entry.layer.setOpacity(saved.opacity);
+    }
+    this.overlays.push(entry);
     this.render();
   }
 
@@ -97,6 +181,12 @@ export class LayerList {
   render() {
     const el = this.element;
     el.replaceChildren();
+    if (this.entries.length === 0) {
+      const hint = document.createElement('li');
+      hint.className = 'rm-layer-hint';
+      hint.textContent = NO_BASEMAP_HINT;
+      el.append(hint);
+    }
     const sorted = [...this.entries].sort((a, b) => b.position - a.position);
     sorted.forEach((e, k) => {
       const row = document.createElement('li');
@@ -127,11 +217,49 @@ export class LayerList {
       row.append(vis, name, op, up, down);
       el.append(row);
     });
+    for (const o of this.overlays) {
+      el.append(this.overlayRow_(o));
+    }
+  }
+
+  /**
+   * @param {OverlayEntry} o
+   * @returns {HTMLLIElement}
+   */
+  overlayRow_(o) {
+    const row = document.createElement('li');
+    row.className = 'rm-layer rm-overlay';
+    row.dataset.layer = o.id;
+    const vis = document.createElement('input');
+    vis.type = 'checkbox';
+    vis.checked = o.layer.getVisible();
+    vis.title = 'Visible';
+    vis.className = 'rm-layer-visible';
+    const name = document.createElement('span');
+    name.className = 'rm-layer-name';
+    name.textContent = o.name;
+    const op = document.createElement('input');
+    op.type = 'range';
+    op.min = '0';
+    op.max = '1';
+    op.step = '0.05';
+    op.value = String(o.layer.getOpacity());
+    op.title = 'Opacity';
+    op.className = 'rm-layer-opacity';
+    const save = () => saveOverlayState(o.id, o.layer.getVisible(), o.layer.getOpacity());
+    vis.addEventListener('change', () => {
+      o.layer.setVisible(vis.checked);
+      save();
+    });
+    op.addEventListener('input', () => o.layer.setOpacity(Number(op.value)));
+    op.addEventListener('change', save);
+    row.append(vis, name, op);
+    return row;
   }
 
   /**
    * Apply and persist a change of one layer.
-   * @param {any} entry
+   * @param {LayerEntry} entry
    * @param {{visible?: boolean, opacity?: number, position?: number}} fields
    */
   async update(entry, fields) {
@@ -146,7 +274,7 @@ export class LayerList {
 
   /**
    * Swap a layer with its neighbour above (+1) or below (-1).
-   * @param {any} entry
+   * @param {LayerEntry} entry
    * @param {number} dir
    */
   async move(entry, dir) {
@@ -172,7 +300,7 @@ export class LayerList {
 
   /**
    * Push an entry's state into its OpenLayers layer.
-   * @param {any} e
+   * @param {LayerEntry} e
    */
   apply(e) {
     const layer = this.byId.get(e.id);
@@ -201,4 +329,32 @@ function button(text, title, className, disabled, onClick) {
   b.disabled = disabled;
   b.addEventListener('click', onClick);
   return b;
+}
+
+/**
+ * The overlays' saved state in this browser.
+ * @returns {Object<string, {visible: boolean, opacity: number}>}
+ */
+function loadOverlayState() {
+  try {
+    const v = JSON.parse(globalThis.localStorage?.getItem(OVERLAY_STORAGE) ?? '{}');
+    return v && typeof v === 'object' ? v : {};
+  } catch {
+    return {};
+  }
+}
+
+/**
+ * @param {string} id
+ * @param {boolean} visible
+ * @param {number} opacity
+ */
+function saveOverlayState(id, visible, opacity) {
+  try {
+    const all = loadOverlayState();
+    all[id] = { visible, opacity };
+    globalThis.localStorage?.setItem(OVERLAY_STORAGE, JSON.stringify(all));
+  } catch {
+    // private mode or storage full: the state lasts for this page only
+  }
 }

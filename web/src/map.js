@@ -28,7 +28,7 @@ export function siteProjection(extent) {
 
 /**
  * True for a pointer event of the right mouse button (the DragZoom condition).
- * @param {import('ol/MapBrowserEvent.js').default<any>} e
+ * @param {import('ol/MapBrowserEvent.js').default<KeyboardEvent | PointerEvent | WheelEvent>} e
  * @returns {boolean}
  */
 export function rightButton(e) {
@@ -71,7 +71,7 @@ export function createMap({ target, extent, fullResolution }) {
       .extend([new DragPan(), dragZoom]),
   });
   // The right button draws the zoom rectangle: no context menu over the map.
-  map.getViewport().addEventListener('contextmenu', (e) => e.preventDefault());
+  map.getViewport()?.addEventListener('contextmenu', (e) => e.preventDefault());
   view.fit(extent, { size: map.getSize() || undefined });
   return { map, view, projection };
 }

@@ -26,6 +26,22 @@
  * @property {number} tile_size
  */
 
+/**
+ * @typedef {Object} PlanTile  One mosaic tile of an overlay plan.
+ * @property {number} point  The mosaic's traverse location.
+ * @property {number} z
+ * @property {number} x
+ * @property {number} y
+ * @property {string} url    Its tile URL.
+ */
+
+/**
+ * @typedef {Object} Plan  `GET /api/overlay?z=&x=&y=`: the mosaic tiles to draw in one
+ *   overlay-grid tile, bottom first (paper III.C).
+ * @property {PlanTile[]} tiles
+ * @property {Grid} [grid]  The overlay grid (the server's; DEFAULT_GRID unless configured).
+ */
+
 /** The server's `DEFAULT_GRID` (src/rovermap/overlay/index.py MapGrid()): 1 cm at z = 15. */
 export const DEFAULT_GRID = Object.freeze({ origin: [-41943.04, 41943.04], res0: 327.68,
   tile_size: 256 });
@@ -157,12 +173,13 @@ export function mosaicTilesIn(info, px, py, mz, b) {
  * The union of several plans' tiles, each once, in draw order: by the mosaics' rank in the
  * stack (`rank(point)`, bottom first), then as listed.  Within one plan tiles are bottom first
  * and tiles of one mosaic never overlap, so this is the plans' own order.
- * @param {Iterable<{tiles: any[]}>} plans
+ * @template {{point: number, url: string}} T
+ * @param {Iterable<{tiles: T[]}>} plans
  * @param {(point: number) => number} rank
- * @returns {any[]}  `{point, z, x, y, url}` entries.
+ * @returns {T[]}
  */
 export function unionPlans(plans, rank) {
-  /** @type {Map<string, any>} */
+  /** @type {Map<string, {t: T, k: number}>} */
   const seen = new Map();
   let k = 0;
   for (const p of plans) {
@@ -184,7 +201,7 @@ export function unionPlans(plans, rank) {
 export class PlanCache {
   /**
    * @param {(z: number, x: number, y: number, signal: AbortSignal, without: number)
-   *   => Promise<any>} fetchPlan  `without` < 0: the ordinary plan
+   *   => Promise<Plan>} fetchPlan  `without` < 0: the ordinary plan
    * @param {() => void} onChange  A plan arrived (redraw).
    */
   constructor(fetchPlan, onChange) {
@@ -192,7 +209,7 @@ export class PlanCache {
     this.onChange = onChange;
     /** @type {string} The version plans are fetched for. */
     this.version = '';
-    /** @type {Map<string, {plan: any, version: string}>} Latest plan per map tile. */
+    /** @type {Map<string, {plan: Plan, version: string}>} Latest plan per map tile. */
     this.plans = new Map();
     /** @type {Map<string, {ctl: AbortController, version: string}>} In flight. */
     this.pending = new Map();
@@ -239,7 +256,7 @@ export class PlanCache {
    * @param {number[][]} tiles
    * @param {number} [without]  A location being dragged (-1: none): where a plan draws its
    *   mosaic, the plan without it (`GET /api/overlay?...&without=`) is used once it is here.
-   * @returns {{plans: any[], complete: boolean}}  complete: every plan is fresh.
+   * @returns {{plans: Plan[], complete: boolean}}  complete: every plan is fresh.
    */
   want(tiles, without = -1) {
     const wanted = new Set();
@@ -264,7 +281,7 @@ export class PlanCache {
       // The dragged location's mosaic is drawn by the page itself (half transparent, on
       // top): where the plan draws it, what it hid must show, so ask for the plan without it
       // and draw the ordinary one until that arrives.
-      if (without >= 0 && have.plan.tiles.some((/** @type {any} */ e) => e.point === without)) {
+      if (without >= 0 && have.plan.tiles.some((e) => e.point === without)) {
         const wkey = `${key}/w${without}`;
         wanted.add(wkey);
         const w = this.plans.get(wkey);

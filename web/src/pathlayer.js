@@ -24,6 +24,14 @@
 import Layer from 'ol/layer/Layer.js';
 import { strokePath, drawDiamonds, DIAMOND, SELECTED } from './pathtrace.js';
 import { Retained } from './retained.js';
+import { thinByCell } from './geometry.js';
+
+/**
+ * Diamonds closer than this on screen are thinned (CSS px: a diamond's width plus a gap), so
+ * that Spirit's 8,804 drive ends stay legible at 5 %; the selected location and the corrected
+ * ones are kept first ({@link thinByCell}), and the selected one is drawn on top always.
+ */
+export const THIN_PX = 16;
 
 /** Pixels the rigid tail's cached canvas extends past the view on each side (CSS px). */
 const TAIL_MARGIN = 400;
@@ -31,20 +39,36 @@ const TAIL_MARGIN = 400;
 /** The traverse line, its diamonds and the selected one: a custom layer with its own canvas. */
 export class PathLayer {
   /**
-   * @param {{zIndex: number, properties?: Object<string, any>,
-   *   diamondMaxResolution?: number}} options  Diamonds show at resolutions below
-   *   `diamondMaxResolution`.
+   * @param {{zIndex: number, properties?: Object<string, unknown>,
+   *   diamondMaxResolution?: number,
+   *   lineStyles?: ReadonlyArray<{color: string, width: number, dash?: number[]}>,
+   *   thinPx?: number}} options  Diamonds show at resolutions below `diamondMaxResolution`,
+   *   thinned to one per `thinPx` CSS pixels (0: all); `lineStyles` replaces the traverse's
+   *   halo and white line (the reference path).
    */
-  constructor({ zIndex, properties, diamondMaxResolution = Infinity }) {
+  constructor({
+    zIndex, properties, diamondMaxResolution = Infinity, lineStyles, thinPx = THIN_PX,
+  }) {
     /** @type {Float64Array} The path, interleaved (a view of the traverse data). */
     this.flat = new Float64Array(0);
     this.n = 0;
-    /** @type {Int32Array} Points drawn as diamonds. */
+    /** @type {Int32Array} Points drawn as diamonds (before thinning). */
     this.diamonds = new Int32Array(0);
+    /** @type {ArrayLike<number>} Points that keep their diamond first when thinning. */
+    this.priority = [];
+    this.thinPx = thinPx;
+    this.lineStyles = lineStyles;
+    /** @type {{key: string, shown: Int32Array} | null} The thinned diamonds for one zoom. */
+    this.thinned = null;
+    /** Whether the diamonds are drawn (the layers panel's "Locations"), and how opaque. */
+    this.showDiamonds = true;
+    this.diamondOpacity = 1;
     this.diamondMaxResolution = diamondMaxResolution;
     /** Selected point (its diamond is drawn larger, in yellow), or -1. */
     this.selected = -1;
-    /** @type {{lo: number, hi: number, tail: boolean, cache: any} | null} A drag's ranges. */
+    /** @type {{lo: number, hi: number, tail: boolean, cache: {view: string,
+     *   still: HTMLCanvasElement, moving: HTMLCanvasElement | null, x: number, y: number}
+     *   | null} | null} A drag's ranges. */
     this.live = null;
     /** Vertices (per stroke) and diamonds drawn in the last frame (tests, benchmarks). */
     this.drawnVertices = 0;
@@ -55,7 +79,7 @@ export class PathLayer {
     /** Revision: bumped by every change to what is drawn. */
     this.rev = 0;
     this.layer = new Layer({
-      render: /** @type {any} */ ((/** @type {any} */ fs) => this.render_(fs)),
+      render: (fs) => this.render_(fs),
       zIndex,
       properties,
     });
@@ -67,12 +91,35 @@ export class PathLayer {
    * @param {Float64Array} flat
    * @param {number} n
    * @param {Int32Array} [diamonds]  Points drawn as diamonds.
+   * @param {ArrayLike<number>} [priority]  Points that keep their diamond when thinning.
    */
-  setPath(flat, n, diamonds = new Int32Array(0)) {
+  setPath(flat, n, diamonds = new Int32Array(0), priority = []) {
     this.flat = flat;
     this.n = n;
     this.diamonds = diamonds;
+    this.priority = priority;
+    this.thinned = null;
     this.changed();
+  }
+
+  /**
+   * The diamonds drawn at `resolution` (metres per CSS pixel): {@link diamonds} thinned to one
+   * per {@link thinPx} pixels.  Kept while the zoom is unchanged, and during a drag (the
+   * dragged location's neighbours do not pop in and out); recomputed after it.
+   * @param {number} resolution
+   * @returns {Int32Array}
+   */
+  shownDiamonds(resolution) {
+    const key = `${resolution}`;
+    if (this.thinned && (this.thinned.key === key || this.live)) {
+      return this.thinned.shown;
+    }
+    const first = this.selected >= 0 ? [this.selected, ...Array.from(this.priority)]
+      : this.priority;
+    const shown = this.thinPx > 0
+      ? thinByCell(this.flat, this.diamonds, this.thinPx * resolution, first) : this.diamonds;
+    this.thinned = { key, shown };
+    return shown;
   }
 
   /** The path's coordinates changed in place: draw again on the next frame. */
@@ -87,6 +134,7 @@ export class PathLayer {
    */
   select(idx) {
     this.selected = idx;
+    this.thinned = null;
     this.changed();
   }
 
@@ -107,6 +155,7 @@ export class PathLayer {
   /** The drag ended: draw everything again. */
   endLive() {
     this.live = null;
+    this.thinned = null;
     this.changed();
   }
 
@@ -114,10 +163,10 @@ export class PathLayer {
    * Diamonds whose point index is in [lo, hi] (the diamonds are sorted).
    * @param {number} lo
    * @param {number} hi
+   * @param {Int32Array} [d]  The diamonds (default: all, before thinning).
    * @returns {Int32Array}
    */
-  diamondsIn(lo, hi) {
-    const d = this.diamonds;
+  diamondsIn(lo, hi, d = this.diamonds) {
     const first = (/** @type {number} */ v) => {
       let a = 0;
       let b = d.length;
@@ -148,10 +197,14 @@ export class PathLayer {
     const pr = fs.pixelRatio;
     if (hi > lo) {
       strokePath(ctx, this.flat.subarray(2 * lo, 2 * (hi + 1)), hi - lo + 1, tf, pr, w, h,
-        false);
+        false, this.lineStyles);
     }
-    if (fs.viewState.resolution < this.diamondMaxResolution) {
-      drawDiamonds(ctx, this.flat, this.diamondsIn(lo, hi), tf, pr, w, h, DIAMOND);
+    const res = fs.viewState.resolution;
+    if (this.showDiamonds && res < this.diamondMaxResolution) {
+      ctx.globalAlpha = this.diamondOpacity;
+      drawDiamonds(ctx, this.flat, this.diamondsIn(lo, hi, this.shownDiamonds(res)), tf, pr, w,
+        h, DIAMOND);
+      ctx.globalAlpha = 1;
     }
   }
 
@@ -165,7 +218,7 @@ export class PathLayer {
    * @param {number} h
    */
   renderLive_(ctx, fs, w, h) {
-    const live = /** @type {any} */ (this.live);
+    const live = /** @type {NonNullable<PathLayer['live']>} */ (this.live);
     const vs = fs.viewState;
     const tf = fs.coordinateToPixelTransform;
     const pr = fs.pixelRatio;
@@ -184,6 +237,7 @@ export class PathLayer {
       if (!tail) {
         this.drawRange_(sctx, fs, hi, this.n - 1, w, h, tf);
       }
+      /** @type {HTMLCanvasElement | null} */
       let moving = null;
       if (tail) {
         // the tail on a canvas TAIL_MARGIN larger each side, so it can slide
@@ -210,7 +264,8 @@ export class PathLayer {
         this.renderLive_(ctx, fs, w, h);
         return;
       }
-      ctx.drawImage(c.moving, Math.round(dx) - m, Math.round(dy) - m);
+      ctx.drawImage(/** @type {HTMLCanvasElement} */ (c.moving), Math.round(dx) - m,
+        Math.round(dy) - m); // made with the cache whenever there is a tail
     }
     this.drawRange_(ctx, fs, lo, hi, w, h, tf);
   }
@@ -233,9 +288,12 @@ export class PathLayer {
     const { fs: g, ctx, w, h } = this.retained.begin(fs, this.rev);
     const tf = g.coordinateToPixelTransform;
     const pr = g.pixelRatio;
-    this.drawnVertices = strokePath(ctx, this.flat, this.n, tf, pr, w, h);
-    this.drawnDiamonds = g.viewState.resolution < this.diamondMaxResolution
-      ? drawDiamonds(ctx, this.flat, this.diamonds, tf, pr, w, h, DIAMOND) : 0;
+    this.drawnVertices = strokePath(ctx, this.flat, this.n, tf, pr, w, h, true, this.lineStyles);
+    const res = g.viewState.resolution;
+    ctx.globalAlpha = this.diamondOpacity;
+    this.drawnDiamonds = this.showDiamonds && res < this.diamondMaxResolution
+      ? drawDiamonds(ctx, this.flat, this.shownDiamonds(res), tf, pr, w, h, DIAMOND) : 0;
+    ctx.globalAlpha = 1;
     this.drawSelected_(ctx, g, w, h);
     return this.container;
   }

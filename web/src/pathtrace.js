@@ -188,9 +188,11 @@ export function tracePath(sink, flat, n, tf, pr, w, h, margin, tol) {
  * @param {number} w
  * @param {number} h
  * @param {boolean} [clear]  Clear the canvas first (default).
+ * @param {ReadonlyArray<{color: string, width: number, dash?: number[]}>} [styles]  The
+ *   strokes, bottom first (default: the halo and the white line).
  * @returns {number} Vertices drawn per stroke.
  */
-export function strokePath(ctx, flat, n, tf, pr, w, h, clear = true) {
+export function strokePath(ctx, flat, n, tf, pr, w, h, clear = true, styles = [HALO, LINE]) {
   if (clear) {
     ctx.clearRect(0, 0, w, h);
   }
@@ -198,12 +200,15 @@ export function strokePath(ctx, flat, n, tf, pr, w, h, clear = true) {
   ctx.lineCap = 'round';
   // traced once (a Path2D), stroked twice
   const path = new Path2D();
-  const drawn = tracePath(path, flat, n, tf, pr, w, h, HALO.width * pr, TOLERANCE_PX);
-  for (const { color, width } of [HALO, LINE]) {
+  const widest = Math.max(...styles.map((st) => st.width));
+  const drawn = tracePath(path, flat, n, tf, pr, w, h, widest * pr, TOLERANCE_PX);
+  for (const { color, width, dash } of styles) {
     ctx.strokeStyle = color;
     ctx.lineWidth = width * pr;
+    ctx.setLineDash(dash ? dash.map((v) => v * pr) : []);
     ctx.stroke(path);
   }
+  ctx.setLineDash([]);
   return drawn;
 }
 

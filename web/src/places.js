@@ -1,7 +1,10 @@
 /**
  * @module places
  * Place names (`GET /api/places`): science targets and named features drawn as labelled icons
- * (paper II).
+ * (paper II).  Decluttering drops labels, never symbols (issue 10 item 5): the icons are
+ * obstacles that are always drawn (`declutterMode: 'obstacle'`), only overlapping labels are
+ * left out, so all three of Gale's ChemCam targets show at every zoom; a label left out shows
+ * while the pointer is over its icon ({@link hoverLabels}).
  */
 import Feature from 'ol/Feature.js';
 import Point from 'ol/geom/Point.js';
@@ -24,6 +27,7 @@ function icon(kind) {
     radius: target ? 7 : 5,
     fill: new Fill({ color: target ? '#ff5252' : '#69f0ae' }),
     stroke: new Stroke({ color: '#000', width: 1 }),
+    declutterMode: 'obstacle',
   });
 }
 
@@ -51,8 +55,58 @@ function placeStyle(f) {
 }
 
 /**
+ * The label of the place under the pointer, drawn on top without decluttering (so a label
+ * that decluttering left out shows on hover).
+ * @param {import('ol/Map.js').default} map
+ * @param {VectorLayer<VectorSource>} layer  The place layer.
+ * @returns {VectorLayer<VectorSource>} The hover layer (added to the map).
+ */
+export function hoverLabels(map, layer) {
+  const source = new VectorSource();
+  const hover = new VectorLayer({
+    source,
+    zIndex: PLACES_Z + 1,
+    style: (f) => new Style({
+      text: new Text({
+        text: f.get('name'),
+        offsetY: -14,
+        font: '600 12px system-ui, sans-serif',
+        fill: new Fill({ color: '#ffeb3b' }),
+        stroke: new Stroke({ color: 'rgba(0,0,0,0.9)', width: 3 }),
+        overflow: true,
+      }),
+    }),
+    properties: { id: 'place-hover' },
+  });
+  map.addLayer(hover);
+  /** @type {import('ol/Feature.js').FeatureLike | null} */
+  let current = null;
+  map.on('pointermove', (e) => {
+    if (e.dragging) {
+      return;
+    }
+    /** @type {import('ol/Feature.js').FeatureLike | null} */
+    let found = null;
+    map.forEachFeatureAtPixel(e.pixel, (f) => {
+      found = f;
+      return true;
+    }, { layerFilter: (l) => l === layer, hitTolerance: 3 });
+    if (found === current) {
+      return;
+    }
+    current = found;
+    source.clear();
+    if (found) {
+      const f = /** @type {Feature} */ (found);
+      source.addFeature(new Feature({ geometry: f.getGeometry()?.clone(), name: f.get('name') }));
+    }
+  });
+  return hover;
+}
+
+/**
  * The place layer.
- * @param {any[]} places  `[{name, kind, x, y, lon, lat, props}]`.
+ * @param {import('./api/types.js').PlaceJson[]} places  `[{name, kind, x, y, lon, lat, props}]`.
  * @returns {VectorLayer<VectorSource>}
  */
 export function placesLayer(places) {
@@ -66,6 +120,6 @@ export function placesLayer(places) {
     style: placeStyle,
     zIndex: PLACES_Z,
     declutter: true,
-    properties: { id: 'places', name: 'Place names' },
+    properties: { id: 'places', name: 'Place names', overlay: true },
   });
 }

@@ -22,6 +22,8 @@
  * `-m + t + s (size + 2 m)` lie outside `[0, size]` (see {@link retainedTransform}).
  */
 
+/** @typedef {import('ol/Map.js').FrameState} FrameState */
+
 /** Extra CSS pixels drawn on each side of the view. */
 export const MARGIN = 256;
 /** OpenLayers `ViewHint`: ANIMATING = 0, INTERACTING = 1. */
@@ -148,7 +150,7 @@ export class Retained {
 
   /**
    * The frame's numbers.
-   * @param {any} fs  An OpenLayers frame state.
+   * @param {FrameState} fs
    * @param {number} rev
    */
   frame_(fs, rev) {
@@ -161,7 +163,7 @@ export class Retained {
 
   /**
    * Show the last picture for this frame if it may be (see {@link retainedTransform}).
-   * @param {any} fs
+   * @param {FrameState} fs
    * @param {number} rev  The layer's revision: anything it draws changed since.
    * @returns {boolean}  True: nothing to draw.
    */
@@ -180,7 +182,7 @@ export class Retained {
   /**
    * Size the canvas to the view plus `m` CSS pixels each side, place it `m` pixels up and
    * left of the view, untransformed, and clear it.
-   * @param {any} fs
+   * @param {FrameState} fs
    * @param {number} m
    * @returns {{ctx: CanvasRenderingContext2D, w: number, h: number}}  w, h: device pixels.
    */
@@ -208,19 +210,20 @@ export class Retained {
    * Prepare a new picture: the canvas is resized to the view plus the margin and cleared;
    * returns the frame state to draw it with (extent and size grown by the margin, the
    * coordinate-to-pixel transform shifted by it).
-   * @param {any} fs
+   * @param {FrameState} fs
    * @param {number} rev
    * @param {boolean} [full]  False: the caller fills only the view (the margin stays empty,
    *   so the picture is not moved by pans; zooms may still scale it).
-   * @returns {{fs: any, ctx: CanvasRenderingContext2D, w: number, h: number}}  w, h: device
+   * @returns {{fs: FrameState, ctx: CanvasRenderingContext2D, w: number, h: number}}  w, h: device
    *   pixels of the canvas.
    */
   begin(fs, rev, full = true) {
     const m = this.margin;
     const res = fs.viewState.resolution;
     const { ctx, w, h } = this.prepare_(fs, m);
-    const e = fs.extent;
+    const e = /** @type {number[]} */ (fs.extent);
     const tf = fs.coordinateToPixelTransform;
+    /** @type {FrameState} */
     const grown = { ...fs, size: [fs.size[0] + 2 * m, fs.size[1] + 2 * m],
       extent: [e[0] - m * res, e[1] - m * res, e[2] + m * res, e[3] + m * res],
       coordinateToPixelTransform: [tf[0], tf[1], tf[2], tf[3], tf[4] + m, tf[5] + m] };
@@ -234,7 +237,7 @@ export class Retained {
   /**
    * Use the canvas at the view's own size (no margin, no reuse), cleared, for a frame drawn
    * otherwise.
-   * @param {any} fs
+   * @param {FrameState} fs
    * @returns {{ctx: CanvasRenderingContext2D, w: number, h: number}}
    */
   plain(fs) {

@@ -18,10 +18,13 @@
 import TileLayer from 'ol/layer/Tile.js';
 import { getUid } from 'ol/util.js';
 
+/** @typedef {TileLayer<import('ol/source/Tile.js').default>} BasemapLayer  A member. */
+/** @typedef {import('ol/Map.js').FrameState} FrameState */
+
 /**
  * What a member's picture depends on in one frame, as numbers.
- * @param {any} frameState  An OpenLayers frame state.
- * @param {TileLayer<any>[]} layers  The group's members.
+ * @param {FrameState} frameState
+ * @param {BasemapLayer[]} layers  The group's members.
  * @returns {number[]}
  */
 export function frameKey(frameState, layers) {
@@ -30,7 +33,7 @@ export function frameKey(frameState, layers) {
     frameState.size[0], frameState.size[1], frameState.pixelRatio];
   const states = frameState.layerStatesArray;
   for (const layer of layers) {
-    const i = states.findIndex((/** @type {any} */ s) => s.layer === layer);
+    const i = states.findIndex((s) => s.layer === layer);
     const s = i < 0 ? null : states[i];
     const source = layer.getSource();
     key.push(i, s && s.visible ? 1 : 0, s ? s.opacity : -1, s ? s.zIndex ?? 0 : 0,
@@ -59,7 +62,7 @@ function same(a, b) {
 /** Tile layers sharing one canvas that skip redrawing together. */
 export class StillGroup {
   constructor() {
-    /** @type {TileLayer<any>[]} */
+    /** @type {BasemapLayer[]} */
     this.layers = [];
     /** Frame index the decision was made for. */
     this.frame = -1;
@@ -76,7 +79,7 @@ export class StillGroup {
     this.drawn = 0;
   }
 
-  /** @param {TileLayer<any>} layer */
+  /** @param {BasemapLayer} layer */
   add(layer) {
     this.layers.push(layer);
     this.key = null;
@@ -89,8 +92,8 @@ export class StillGroup {
 
   /**
    * Render one member (called from {@link StillTileLayer#render}).
-   * @param {TileLayer<any>} layer
-   * @param {any} frameState
+   * @param {BasemapLayer} layer
+   * @param {FrameState} frameState
    * @param {() => HTMLElement | null} draw  The layer's own render.
    * @returns {HTMLElement | null}
    */
@@ -113,8 +116,8 @@ export class StillGroup {
     }
     const animating = frameState.animate;
     const element = draw();
-    const renderer = /** @type {any} */ (layer.getRenderer());
-    if (!renderer || renderer.renderComplete === false || (frameState.animate && !animating)) {
+    const renderer = layer.getRenderer();
+    if (!renderer || ('renderComplete' in renderer && renderer.renderComplete === false) || (frameState.animate && !animating)) {
       this.complete = false;
     }
     this.elements.set(uid, element);
@@ -124,11 +127,12 @@ export class StillGroup {
 
 /**
  * An `ol/layer/Tile` that belongs to a {@link StillGroup}.
- * @extends {TileLayer<any>}
+ * @template {import('ol/source/Tile.js').default} [S=import('ol/source/Tile.js').default]
+ * @extends {TileLayer<S>}
  */
 export class StillTileLayer extends TileLayer {
   /**
-   * @param {import('ol/layer/BaseTile.js').Options<any> & {group: StillGroup}} options
+   * @param {import('ol/layer/BaseTile.js').Options<S> & {group: StillGroup}} options
    */
   constructor(options) {
     const { group, ...rest } = options;
@@ -138,8 +142,8 @@ export class StillTileLayer extends TileLayer {
   }
 
   /**
-   * @param {any} frameState
-   * @param {HTMLElement | null} target
+   * @param {FrameState} frameState
+   * @param {HTMLElement} target
    * @returns {HTMLElement | null}
    */
   render(frameState, target) {

@@ -14,7 +14,8 @@ import { fromJson } from './traverse.js';
  * @property {import('./status.js').Messages} messages
  * @property {import('./loading.js').LoadingIndicator} loading
  * @property {() => void} [onReload]  After every reload (refresh the details panel, mosaics).
- * @property {(versions: any) => void} [onStream]  Every event of the change stream.
+ * @property {(versions: Partial<import('./api/types.js').StreamVersions>) => void} [onStream]
+ *   Every event of the change stream (its hooks read the counters they need, each optional).
  */
 
 export class Sync {
@@ -39,7 +40,7 @@ export class Sync {
     this.held_ = false;
     /** Number of reloads done (tests). */
     this.reloads = 0;
-    /** @type {Promise<any>} The edit queue. */
+    /** @type {Promise<unknown>} The edit queue. */
     this.queue_ = Promise.resolve();
   }
 

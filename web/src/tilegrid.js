@@ -81,8 +81,39 @@ export function gridOptions(info, dx = 0, dy = 0) {
 }
 
 /**
+ * The build of a pyramid stored before build ids (`rovermap.layers.LEGACY_BUILD`).
+ * @type {string}
+ */
+export const LEGACY_BUILD = '0';
+
+/**
+ * The tile URL template of one build of a layer, the same as the server's
+ * `rovermap.layers.tile_url(layer_id, build, ext)`: `/tiles/{layer}/{build}/{z}/{x}/{y}.{ext}`
+ * with the placeholders kept.  A rebuilt layer has a new build, so new URLs: its tiles can be
+ * cached forever (`immutable`) and are never stale.
+ * @param {string} layerId
+ * @param {string} build
+ * @param {string} ext  Tile file extension (`webp`, `jpg`, `png`).
+ * @returns {string}
+ */
+export function tileTemplate(layerId, build, ext) {
+  return `/tiles/${layerId}/${build}/{z}/{x}/{y}.${ext}`;
+}
+
+/**
+ * The tile URL template of a `/api/layers` or `/api/mosaics` entry, built from its id (or
+ * `layer_id`) and its `info.build` / `info.ext` (equal to the entry's `tile_url`).
+ * @param {{id?: string, layer_id?: string, info: {build?: string, ext?: string}}} entry
+ * @returns {string}
+ */
+export function entryTemplate(entry) {
+  const id = entry.layer_id ?? entry.id ?? '';
+  return tileTemplate(id, entry.info.build || LEGACY_BUILD, entry.info.ext || 'webp');
+}
+
+/**
  * Fill a `{z}/{x}/{y}` URL template.
- * @param {string} template  E.g. "/tiles/base/{z}/{x}/{y}.webp".
+ * @param {string} template  E.g. "/tiles/base/b1a2b3c4d5e6/{z}/{x}/{y}.webp".
  * @param {number} z
  * @param {number} x
  * @param {number} y

@@ -1,12 +1,22 @@
 /**
  * @module traverse
  * The rover traverse on the map (paper II): the corrected path as a white line, a diamond at
- * each location with three or more Navcam stereo pairs (shown from 5 % zoom), and the selected
- * location.  The path's flat coordinates (one Float64Array, drawn by pathlayer.js straight
+ * each location (shown from 5 % zoom, thinned by screen distance), the selected location, and
+ * the imported reference path (the science team's own solution) as a layer of its own.
+ * Locations are the server's `locations` (`GET /api/traverse`: every drive end without
+ * stereo-pairs information, else the paper's 3+ pairs rule; src/rovermap/traverse/locations.py);
+ * older servers without the field: 3+ pairs.  The path's flat coordinates (one Float64Array, drawn by pathlayer.js straight
  * from the buffer) are shared with drag.js, which bends them in place.
  */
 import { nearest } from './geometry.js';
 import { PathLayer } from './pathlayer.js';
+
+/** The reference path's look: a dashed cyan line on a dark halo (distinct from the white
+ * corrected path). */
+export const REFERENCE_STYLE = Object.freeze([
+  Object.freeze({ color: 'rgba(0,0,0,0.5)', width: 4 }),
+  Object.freeze({ color: '#00e5ff', width: 2, dash: [6, 4] }),
+]);
 
 /** Locations with at least this many stereo pairs get a diamond (paper II). */
 export const MIN_PAIRS = 3;
@@ -28,24 +38,53 @@ export const HIT_PX = 9;
  * @property {number[]} drive
  * @property {number[]} pairs
  * @property {Map<number, number[]>} anchors  Corrected location -> [x, y].
- * @property {Int32Array} diamonds     Indices of the locations with >= MIN_PAIRS pairs.
+ * @property {Int32Array} diamonds     Indices of the locations (sorted).
+ * @property {Float64Array | null} reference  The reference path's finite points, flat.
+ * @property {number} referenceN         Its number of points.
+ * @property {Map<number, number>} rotations  Location -> degrees clockwise its mosaic is drawn
+ *   turned by about it (`mosaic_rotations`: a correction with a heading; mosaics.js).
  */
 
 /**
  * Convert the JSON of `GET /api/traverse`.
- * @param {any} t
+ * @param {import('./api/types.js').TraverseJson} t
  * @returns {TraverseData}
  */
 export function fromJson(t) {
-  const diamonds = [];
-  for (let i = 0; i < t.n; i++) {
-    if (t.pairs[i] >= MIN_PAIRS) {
-      diamonds.push(i);
+  /** @type {number[]} */
+  let diamonds = [];
+  if (Array.isArray(t.locations)) {
+    diamonds = t.locations.map(Number).filter((/** @type {number} */ i) => i >= 0 && i < t.n);
+    diamonds.sort((a, b) => a - b);
+  } else {
+    for (let i = 0; i < t.n; i++) {
+      if (t.pairs[i] >= MIN_PAIRS) {
+        diamonds.push(i);
+      }
     }
   }
+  /** @type {number[]} */
+  const ref = [];
+  if (Array.isArray(t.reference)) {
+    for (let i = 0; 2 * i + 1 < t.reference.length; i++) {
+      const x = t.reference[2 * i];
+      const y = t.reference[2 * i + 1];
+      if (typeof x === 'number' && typeof y === 'number' && Number.isFinite(x + y)) {
+        ref.push(x, y);
+      }
+    }
+  }
+  /** @type {Map<number, number[]>} */
   const anchors = new Map();
   for (const [k, v] of Object.entries(t.anchors || {})) {
     anchors.set(Number(k), [Number(v[0]), Number(v[1])]);
+  }
+  /** @type {Map<number, number>} */
+  const rotations = new Map();
+  for (const [k, v] of Object.entries(t.mosaic_rotations || {})) {
+    if (Number.isFinite(Number(v)) && Number(v) !== 0) {
+      rotations.set(Number(k), Number(v));
+    }
   }
   return {
     version: t.version,
@@ -58,6 +97,9 @@ export function fromJson(t) {
     pairs: t.pairs,
     anchors,
     diamonds: Int32Array.from(diamonds),
+    reference: ref.length ? Float64Array.from(ref) : null,
+    referenceN: ref.length / 2,
+    rotations,
   };
 }
 
@@ -75,9 +117,24 @@ export class TraverseView {
     // every frame (pathlayer.js).  Diamonds show when resolution < fullResolution * 100 / 5
     // (zoom >= 5 %), with a hair of slack for the float division.
     this.path = new PathLayer({ zIndex: TRAVERSE_Z,
-      properties: { id: 'traverse', name: 'Traverse' },
+      properties: { id: 'traverse', name: 'Traverse', overlay: true },
       diamondMaxResolution: ((fullResolution * 100) / DIAMOND_MIN_PERCENT) * (1 + 1e-9) });
     this.lineLayer = this.path.layer;
+    // the locations (diamonds) as a row of their own in the layers panel
+    const path = this.path;
+    this.lineLayer.set('sublayers', [{ id: 'locations', name: 'Locations', layer: {
+      getVisible: () => path.showDiamonds,
+      setVisible: (/** @type {boolean} */ v) => { path.showDiamonds = v; path.changed(); },
+      getOpacity: () => path.diamondOpacity,
+      setOpacity: (/** @type {number} */ v) => { path.diamondOpacity = v; path.changed(); },
+    } }]);
+    // the imported reference path, below the traverse, hidden until there is one
+    this.referencePath = new PathLayer({ zIndex: TRAVERSE_Z - 1,
+      properties: { id: 'reference', name: 'Reference path (imported)', overlay: true },
+      lineStyles: REFERENCE_STYLE });
+    this.referenceLayer = this.referencePath.layer;
+    this.referenceLayer.setVisible(false);
+    map.addLayer(this.referenceLayer);
     /** @type {number} Selected location index or -1. */
     this.selected = -1;
     map.addLayer(this.lineLayer);
@@ -88,7 +145,7 @@ export class TraverseView {
   /** True when diamonds are drawn at the current zoom. */
   diamondsVisible() {
     const r = this.map.getView().getResolution();
-    return r !== undefined && r < this.path.diamondMaxResolution;
+    return this.path.showDiamonds && r !== undefined && r < this.path.diamondMaxResolution;
   }
 
   /**
@@ -96,8 +153,14 @@ export class TraverseView {
    * @param {TraverseData} data
    */
   setData(data) {
+    const first = this.data === null;
     this.data = data;
-    this.path.setPath(data.corrected, data.n, data.diamonds);
+    this.path.setPath(data.corrected, data.n, data.diamonds, Array.from(data.anchors.keys()));
+    const ref = data.reference;
+    this.referencePath.setPath(ref ?? new Float64Array(0), ref ? data.referenceN : 0);
+    if (first && ref) {
+      this.referenceLayer.setVisible(true);
+    }
     this.refresh(0, data.n);
     if (this.selected >= data.n) {
       this.select(-1);
@@ -141,8 +204,16 @@ export class TraverseView {
     if (!d || !res || !this.diamondsVisible()) {
       return -1;
     }
-    const k = nearest(d.corrected, d.diamonds, coordinate[0], coordinate[1], HIT_PX * res);
-    return k < 0 ? -1 : d.diamonds[k];
+    // the diamonds drawn (thinned) and the selected one: what the user can see and click
+    const shown = this.path.shownDiamonds(res);
+    const k = nearest(d.corrected, shown, coordinate[0], coordinate[1], HIT_PX * res);
+    if (this.selected >= 0) {
+      const s = nearest(d.corrected, [this.selected], coordinate[0], coordinate[1], HIT_PX * res);
+      if (s === 0) {
+        return this.selected;
+      }
+    }
+    return k < 0 ? -1 : shown[k];
   }
 
   /**

@@ -3,8 +3,38 @@
 from __future__ import annotations
 
 # Each command module registers its commands on ``main`` when imported.
-from . import basemap, dem, demo, deploy, export, history, navcam, places, serve, traverse
+from . import (
+    basemap,
+    check,
+    db,
+    dem,
+    demo,
+    deploy,
+    export,
+    history,
+    localize,
+    navcam,
+    places,
+    serve,
+    traverse,
+    users,
+)
 from .options import main
 
-__all__ = ["basemap", "dem", "demo", "deploy", "export", "history", "main", "navcam", "places",
-           "serve", "traverse"]
+__all__ = [
+    "basemap",
+    "check",
+    "db",
+    "dem",
+    "demo",
+    "deploy",
+    "export",
+    "history",
+    "localize",
+    "main",
+    "navcam",
+    "places",
+    "serve",
+    "traverse",
+    "users",
+]

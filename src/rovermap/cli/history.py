@@ -7,7 +7,7 @@ import getpass
 import click
 
 from .. import corrections
-from .options import handle_errors, main, open_project
+from .options import emit_json, handle_errors, json_option, main, open_project
 
 
 def _print_event(e: dict[str, object]) -> None:
@@ -20,6 +20,11 @@ def _print_event(e: dict[str, object]) -> None:
             "reset": f"location {e['point']} correction removed",
             "restore": f"restored the state of version {e['target']}",
             "undo": "undo", "redo": "redo"}[str(e["kind"])]
+    h = e.get("heading_deg")
+    if isinstance(h, int | float):  # a move that also sets the rover's heading
+        what += f" heading {h:.1f}°"
+    if e.get("auto"):  # an accepted localization proposal (rovermap localize)
+        what += " [auto]"
     click.echo(f"{e['id']:>6}  {e['ts']}  {e['user']:<12} {e['kind']:<8} {what}")
 
 
@@ -31,10 +36,11 @@ def _print_event(e: dict[str, object]) -> None:
 @click.option("--undo", "do_undo", is_flag=True, help="Undo the most recent edit.")
 @click.option("--redo", "do_redo", is_flag=True, help="Redo the most recently undone edit.")
 @click.option("--user", default=None, help="Who is acting (default: the login name).")
+@json_option
 @click.pass_context
 @handle_errors
 def history(ctx: click.Context, point: int | None, restore: int | None, do_undo: bool,
-            do_redo: bool, user: str | None) -> None:
+            do_redo: bool, user: str | None, as_json: bool) -> None:
     """List the corrections log (who, when, which location, from where to where)."""
     project = open_project(ctx, create=False)
     who = user or getpass.getuser()
@@ -47,6 +53,9 @@ def history(ctx: click.Context, point: int | None, restore: int | None, do_undo:
         click.echo(f"{ev.kind} recorded as version {ev.id}")
     else:
         rows = corrections.history(project, point)
+        if as_json:  # the listing as a JSON array, same order as the table
+            emit_json(rows)
+            return
         if not rows:
             click.echo("no corrections yet")
         for e in rows:

@@ -9,7 +9,7 @@ import click
 
 from ..errors import InputError
 from ..navcam.batch import parse_location, run_batch
-from .options import handle_errors, main, open_project
+from .options import handle_errors, main, open_project, say, show_progress
 
 
 @main.group()
@@ -29,9 +29,10 @@ def navcam() -> None:
               "index).")
 @click.option("--point-by-name", is_flag=True,
               help="Take the traverse row from the file names' _p<INDEX> part.")
-@click.option("--force", is_flag=True, help="Rebuild locations that are already done.")
+@click.option("--force", is_flag=True,
+              help="Rebuild locations that are already done (a new build: new tile URLs).")
 @click.option("--progress/--no-progress", default=True, show_default=True,
-              help="Show a progress bar.")
+              help="Show a progress bar (only ever on a terminal, never with -q).")
 @click.pass_context
 @handle_errors
 def add(ctx: click.Context, paths: tuple[Path, ...], scheduler: str | None, workers: int,
@@ -42,19 +43,21 @@ def add(ctx: click.Context, paths: tuple[Path, ...], scheduler: str | None, work
     recursively.  A dataset's location comes from --location, a sidecar <file>.json
     ({"site": S, "drive": D} or {"point": P}), --point-by-name (_p<INDEX>), the name's
     _s<SITE>d<DRIVE> part, the PDS label's ROVER_MOTION_COUNTER or a MER product name.
-    Locations already built from the same files are skipped; a bad file is reported and the
-    batch goes on (exit status 1 at the end).
+    Locations already built from the same files are skipped; a location already built from
+    other files is an error unless --force (rebuild it); a bad file is reported and the batch
+    goes on (exit status 1 at the end).
     """
     if location is not None and point_by_name:
         raise InputError("--location and --point-by-name exclude each other")
     loc = parse_location(location) if location is not None else None
     project = open_project(ctx, create=False)
     res = run_batch(project, list(paths), scheduler=scheduler, workers=workers, location=loc,
-                    point_by_name=point_by_name, force=force, progress=progress)
+                    point_by_name=point_by_name, force=force,
+                    progress=show_progress(ctx, progress))
     for name, reason in res.failed:
         click.echo(f"rovermap: error: {name}: {reason}" if not reason.startswith(name)
                    else f"rovermap: error: {reason}", err=True)
-    click.echo(f"navcam: {len(res.built)} location(s) built, {len(res.skipped)} already done, "
-               f"{len(res.failed)} failed")
+    say(f"navcam: {len(res.built)} location(s) built, {len(res.skipped)} already done, "
+        f"{len(res.failed)} failed", ctx)
     if res.failed:
         sys.exit(1)

@@ -4,6 +4,8 @@ Everything derives from ``(size, seed, long, dense)``, stored in the project met
 :func:`build_demo` does nothing when the folder already holds that build.  Files::
 
     DATA/demo/basemap.tif       the synthetic HiRISE image: uint8, 0.25 m, tiled + deflate
+    DATA/demo/preview.tif       a quick first basemap on the same grid (1 m rendering,
+                                upsampled), while the full one is built; then removed
     DATA/demo/dem.tif           the ground-truth orbital DEM: float32, 1 m
     DATA/demo/truth.npz         true_xy, reported_xy, navcam_idx (+ headings, slips, ...)
     DATA/demo/navcam_plan.json  each Navcam location's mosaic azimuth range
@@ -12,6 +14,15 @@ Everything derives from ``(size, seed, long, dense)``, stored in the project met
 The basemap is the hillshaded terrain times its albedo (sun from the west-north-west at 40
 degrees elevation, as in a HiRISE afternoon image; paper section I) plus mild noise, written
 in 1024-pixel windows so a gigapixel basemap never sits in memory.
+
+A first map in a minute: with ``preview=True`` :func:`build_demo` makes the basemap layer
+from a preview (the same image rendered at 1 m, ~16x fewer samples, upsampled to the 0.25 m
+grid) and leaves the DEM for later, so that the site can be served at once; the next build
+without ``preview`` makes the DEM layer (below the basemap), renders the full basemap and
+rebuilds the basemap layer in place (same id, a new build: the page swaps it live on
+``layers_version``).  While building, the meta ``demo_progress`` says what is being built
+(``{stage, text, done, total}``; ``stage`` is ``"done"`` at the end) for the page's status
+line.
 """
 
 from __future__ import annotations
@@ -35,12 +46,13 @@ from scipy import ndimage
 from tqdm import tqdm
 
 from ..body import SiteFrame
+from ..build import atomic_file, remove_aside
 from ..errors import DiskSpaceError, InputError, NotFoundError
 from ..models import Place, Traverse
 from ..project import Project
-from ..types import FloatArray
+from ..types import FloatArray, LayerKind
 from .terrain import Terrain
-from .traverse import DemoTraverse, generate_traverse
+from .traverse import DemoTraverse, generate_traverse, mosaic_heading_error, rotate_cloud
 
 DEMO_LAT, DEMO_LON = -1.9462, 354.4734
 """Meridiani Planum, near Opportunity's landing site."""
@@ -52,6 +64,9 @@ SUN_ELEVATION = 40.0
 BLOCK = 1024
 MIN_SIZE, MAX_SIZE = 256, 1 << 18
 BUILD_VERSION = 2  # 2: the dense campaign laid out like Spirit at Home Plate
+PREVIEW_FACTOR = 4
+"""The preview basemap is rendered at PREVIEW_FACTOR * PIXEL_M (1 m) and upsampled."""
+PROGRESS_KEY = "demo_progress"
 BASEMAP_NAME = "HiRISE (synthetic)"
 DEM_NAME = "DEM (synthetic, 1 m)"
 
@@ -104,7 +119,8 @@ def render_block(terrain: Terrain, x0: float, y0: float, res: float, rows: int, 
     v = ndimage.gaussian_filter(v, 0.5, mode="nearest")[b - 1:-(b - 1), b - 1:-(b - 1)]
     rng = np.random.default_rng([terrain.seed, 77, *noise_key])
     dn = 255.0 * (v - 0.08) / 0.62 + rng.normal(0.0, 1.5, v.shape)
-    return np.clip(np.round(dn), 0, 255).astype(np.uint8)
+    out: np.ndarray = np.clip(np.round(dn), 0, 255).astype(np.uint8)
+    return out
 
 
 def _profile(site: SiteFrame, width: int, height: int, res: float, dtype: str) -> dict[str, Any]:
@@ -131,22 +147,72 @@ def _windows(width: int, height: int) -> list[tuple[int, int, int, int]]:
             for r in range(0, height, BLOCK) for c in range(0, width, BLOCK)]
 
 
+Progress = Callable[[int, int], None]
+"""``on_progress(done, total)``: called as a long step advances."""
+
+
 def write_basemap(terrain: Terrain, site: SiteFrame, path: Path, size: int, *,
-                  progress: bool = True) -> Path:
+                  progress: bool = True, on_progress: Progress | None = None) -> Path:
     """Render the ``size x size`` 0.25 m basemap centred on site (0, 0) into a GeoTIFF."""
     _check_disk(path, int(size * size * 0.7) + (1 << 20))
-    tmp = path.with_name(f".{path.name}.tmp")
     half = size * PIXEL_M / 2
     wins = _windows(size, size)
-    try:
-        with rasterio.open(tmp, "w", **_profile(site, size, size, PIXEL_M, "uint8")) as ds:
-            for r, c, h, w in tqdm(wins, desc="basemap", unit="block", disable=not progress):
-                img = render_block(terrain, -half + c * PIXEL_M, half - r * PIXEL_M, PIXEL_M,
-                                   h, w, noise_key=(r, c))
-                ds.write(img, 1, window=Window(c, r, w, h))
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
+    with atomic_file(path) as tmp, \
+            rasterio.open(tmp, "w", **_profile(site, size, size, PIXEL_M, "uint8")) as ds:
+        for k, (r, c, h, w) in enumerate(tqdm(wins, desc="basemap", unit="block",
+                                              disable=not progress)):
+            img = render_block(terrain, -half + c * PIXEL_M, half - r * PIXEL_M, PIXEL_M,
+                               h, w, noise_key=(r, c))
+            ds.write(img, 1, window=Window(c, r, w, h))
+            if on_progress is not None:
+                on_progress(k + 1, len(wins))
+    return path
+
+
+def upsample_matrix(n_out: int, factor: int) -> FloatArray:
+    """Linear interpolation (n_out, n_out // factor + 2) from coarse pixel centres to fine ones.
+
+    Fine pixel ``k`` (centre ``(k + 0.5) / factor`` in coarse pixels) lies between coarse
+    centres; the coarse grid has one margin pixel each side (index 0 is coarse pixel -1).
+
+    Examples
+    --------
+    >>> m = upsample_matrix(8, 4)
+    >>> m.shape, bool(np.allclose(m.sum(axis=1), 1.0))
+    ((8, 4), True)
+    >>> (m @ np.array([0.0, 1.0, 2.0, 3.0])).round(3).tolist()  # a ramp stays a ramp
+    [0.625, 0.875, 1.125, 1.375, 1.625, 1.875, 2.125, 2.375]
+    """
+    pos = (np.arange(n_out) + 0.5) / factor - 0.5 + 1.0  # in margin-shifted coarse indices
+    i = np.floor(pos).astype(np.int64)
+    t = pos - i
+    m = np.zeros((n_out, -(-n_out // factor) + 2))
+    rows = np.arange(n_out)
+    m[rows, i] = 1.0 - t
+    m[rows, i + 1] = t
+    return m
+
+
+def write_preview(terrain: Terrain, site: SiteFrame, path: Path, size: int, *,
+                  progress: bool = True, factor: int = PREVIEW_FACTOR) -> Path:
+    """A quick basemap on the full basemap's grid (``size`` px at 0.25 m, same GeoTIFF
+    layout): each window is rendered by :func:`render_block` at ``factor * 0.25`` m (with
+    one coarse pixel of margin) and interpolated linearly to the fine pixel centres, so it
+    costs ``1 / factor**2`` of the full rendering and windows join seamlessly."""
+    _check_disk(path, size * size + (1 << 20))
+    half = size * PIXEL_M / 2
+    res = PIXEL_M * factor
+    prof = {**_profile(site, size, size, PIXEL_M, "uint8"), "compress": "lzw"}
+    with atomic_file(path) as tmp, rasterio.open(tmp, "w", **prof) as ds:
+        for r, c, h, w in tqdm(_windows(size, size), desc="preview", unit="block",
+                               disable=not progress):
+            ch, cw = -(-h // factor) + 2, -(-w // factor) + 2
+            img = render_block(terrain, -half + c * PIXEL_M - res, half - r * PIXEL_M + res,
+                               res, ch, cw, noise_key=(r, c, factor))
+            fine = (upsample_matrix(h, factor).astype(np.float32) @ img.astype(np.float32)
+                    @ upsample_matrix(w, factor).T.astype(np.float32))
+            ds.write(np.clip(np.round(fine), 0, 255).astype(np.uint8), 1,
+                     window=Window(c, r, w, h))
     return path
 
 
@@ -155,20 +221,16 @@ def write_dem(terrain: Terrain, site: SiteFrame, path: Path, size: int, *,
     """The ground-truth orbital DEM (float32, 1 m, rocks left out) over the basemap."""
     n = max(1, round(size * PIXEL_M / DEM_M))
     _check_disk(path, n * n * 4 + (1 << 20))
-    tmp = path.with_name(f".{path.name}.tmp")
     half = n * DEM_M / 2
     wins = _windows(n, n)
-    try:
-        with rasterio.open(tmp, "w", **_profile(site, n, n, DEM_M, "float32")) as ds:
-            for r, c, h, w in tqdm(wins, desc="dem", unit="block", disable=not progress):
-                xs = -half + (c + np.arange(w) + 0.5) * DEM_M
-                ys = half - (r + np.arange(h) + 0.5) * DEM_M
-                gx, gy = np.meshgrid(xs, ys)
-                z = terrain.height(gx, gy, rocks=False)
-                ds.write(z.astype(np.float32), 1, window=Window(c, r, w, h))
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
+    with atomic_file(path) as tmp, \
+            rasterio.open(tmp, "w", **_profile(site, n, n, DEM_M, "float32")) as ds:
+        for r, c, h, w in tqdm(wins, desc="dem", unit="block", disable=not progress):
+            xs = -half + (c + np.arange(w) + 0.5) * DEM_M
+            ys = half - (r + np.arange(h) + 0.5) * DEM_M
+            gx, gy = np.meshgrid(xs, ys)
+            z = terrain.height(gx, gy, rocks=False)
+            ds.write(z.astype(np.float32), 1, window=Window(c, r, w, h))
     return path
 
 
@@ -266,14 +328,13 @@ def save_truth(root: str | os.PathLike[str], trav: DemoTraverse) -> Path:
     """Write ``DATA/demo/truth.npz`` (atomically)."""
     path = demo_dir(root) / "truth.npz"
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(".truth.tmp.npz")
-    np.savez_compressed(
-        tmp, true_xy=trav.true_xy, reported_xy=trav.reported_xy, navcam_idx=trav.navcam_idx,
-        true_heading=trav.true_heading, heading=trav.heading, true_z=trav.true_z,
-        drive_index=trav.drive_index, slip=trav.slip, odometry=trav.odometry,
-        azimuth=trav.azimuth, dense=trav.dense,
-        dense_box=np.array(trav.dense_box if trav.dense_box else [np.nan] * 4))
-    os.replace(tmp, path)
+    with atomic_file(path) as tmp:
+        np.savez_compressed(
+            tmp, true_xy=trav.true_xy, reported_xy=trav.reported_xy,
+            navcam_idx=trav.navcam_idx, true_heading=trav.true_heading, heading=trav.heading,
+            true_z=trav.true_z, drive_index=trav.drive_index, slip=trav.slip,
+            odometry=trav.odometry, azimuth=trav.azimuth, dense=trav.dense,
+            dense_box=np.array(trav.dense_box if trav.dense_box else [np.nan] * 4))
     return path
 
 
@@ -310,17 +371,19 @@ def _navcam_job(job: dict[str, Any]) -> dict[str, Any]:
     f = Path(job["file"])
     pts, inten = synthesize_cloud(terrain.height, terrain.albedo, job["true_xy"],
                                   job["heading"], seed=job["cloud_seed"],
-                                  size_px=job["size_px"], azimuth_range=job["azimuth"])
-    tmp = f.with_name(f".{f.stem}.tmp.npz")
-    np.savez(tmp, points=pts, intensity=inten)
-    os.replace(tmp, f)
+                                  size_px=job["size_px"], azimuth_range=job["azimuth"],
+                                  sample=terrain.sample)
+    pts = rotate_cloud(pts, job.get("heading_error", 0.0))  # projected with the rover's heading
+    with atomic_file(f) as tmp:
+        np.savez(tmp, points=pts, intensity=inten)
     return build_location(job["root"], job["point"], [f], site=job["site"],
                           position=job["position"], site_drive=job["site_drive"])
 
 
 def build_navcam(project: Project, terrain: Terrain, truth: dict[str, np.ndarray], *,
                  seed: int = 0, progress: bool = True, size_px: int = 512,
-                 limit: int | None = None, workers: int | None = None) -> int:
+                 limit: int | None = None, workers: int | None = None,
+                 on_progress: Progress | None = None) -> int:
     """Synthesise each Navcam location's point cloud at its TRUE position and import it.
 
     The cloud is made by :func:`rovermap.navcam.synth.synthesize_cloud` from the ground truth
@@ -330,7 +393,7 @@ def build_navcam(project: Project, terrain: Terrain, truth: dict[str, np.ndarray
     visibly misses the basemap's features until the location is corrected.  Locations run in
     ``workers`` processes (default: one per CPU; 1 = in this process).  Returns the number of
     locations built (the first ``limit`` only, if given); 0 (with a message) when
-    rovermap.navcam is not available.
+    rovermap.navcam is not available.  ``on_progress(built, total)`` follows the locations.
     """
     try:
         from ..navcam.products import is_done, register
@@ -358,17 +421,26 @@ def build_navcam(project: Project, terrain: Terrain, truth: dict[str, np.ndarray
             "true_xy": (float(truth["true_xy"][i, 0]), float(truth["true_xy"][i, 1])),
             "position": (float(trav.xy[i, 0]), float(trav.xy[i, 1])),
             "site_drive": (int(trav.site[i]), int(trav.drive[i])), "heading": hd,
+            "heading_error": float(mosaic_heading_error(truth["heading"][i], hd)),
             "azimuth": None if a1 - a0 >= 360 else (a0 - hd, a1 - hd),
             "cloud_seed": seed * 1_000_003 + i, "size_px": size_px, "seed": terrain.seed,
             "extent": terrain.extent_m})
     nw = max(1, min(workers or os.cpu_count() or 1, len(jobs)))
     bar = tqdm(total=len(jobs), desc="navcam", unit="loc", disable=not progress)
+
+    def step() -> None:
+        bar.update()
+        if on_progress is not None:
+            on_progress(built, int(nav.size))
+
+    if on_progress is not None:
+        on_progress(built, int(nav.size))
     try:
         if nw == 1:
             for job in jobs:
                 register(project, _navcam_job({**job, "terrain": terrain}))
                 built += 1
-                bar.update()
+                step()
         else:
             import multiprocessing as mp
             from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -378,7 +450,7 @@ def build_navcam(project: Project, terrain: Terrain, truth: dict[str, np.ndarray
                 for fut in as_completed(futs):
                     register(project, fut.result())
                     built += 1
-                    bar.update()
+                    step()
     finally:
         bar.close()
     return built
@@ -407,7 +479,7 @@ def _clear(project: Project, meta: dict[str, Any] | None) -> None:
     for m in project.mosaics():
         with contextlib.suppress(NotFoundError):
             project.remove_layer(m["layer_id"])
-        shutil.rmtree(project.tiles_dir / m["layer_id"], ignore_errors=True)
+        remove_aside(project.tiles_dir / m["layer_id"])
         shutil.rmtree(project.navcam_dir / str(m["point"]), ignore_errors=True)
     with project.transaction() as db:
         for table in ("places", "location_meta", "events", "mosaics", "traverse_points"):
@@ -417,9 +489,27 @@ def _clear(project: Project, meta: dict[str, Any] | None) -> None:
     shutil.rmtree(demo_dir(project.root), ignore_errors=True)
 
 
+class _Reporter:
+    """Writes the meta ``demo_progress`` (``{stage, text, done, total, updated}``), at most
+    twice a second while a step advances."""
+
+    def __init__(self, project: Project) -> None:
+        self.project = project
+        self.last = 0.0
+
+    def __call__(self, stage: str, text: str, done: int = 0, total: int = 0) -> None:
+        now = time.time()
+        if 0 < done < total and now - self.last < 0.5:
+            return
+        self.last = now
+        self.project.set_meta(PROGRESS_KEY, {"stage": stage, "text": text, "done": int(done),
+                                             "total": int(total), "updated": round(now, 1)})
+
+
 def build_demo(root: str | os.PathLike[str], *, size: int = 8192, seed: int = 0,
                long: bool = False, dense: bool = False, progress: bool = True,
-               rebuild: bool = False, navcam: bool | int = True) -> Project:
+               rebuild: bool = False, navcam: bool | int = True,
+               preview: bool = False) -> Project:
     """Build (or bring up to date) the demo site in the project folder ``root``.
 
     Steps, each skipped when the meta ``demo`` records it done with the same parameters:
@@ -427,6 +517,12 @@ def build_demo(root: str | os.PathLike[str], *, size: int = 8192, seed: int = 0,
     available), places + traverse + truth + location metadata, Navcam mosaics (when
     :mod:`rovermap.navcam` is available; ``navcam=False`` leaves them out, an integer builds
     only that many, for tests).  ``rebuild`` starts from scratch.
+
+    With ``preview`` (and no full basemap yet) the basemap layer is built from
+    :func:`write_preview` instead, ~16x quicker; a later build without ``preview`` renders the
+    full basemap and rebuilds the layer in place (``meta.demo.basemap_build``: ``"preview"``
+    or ``"full"``).  The ground truth (full basemap, DEM, traverse, clouds) is the same
+    either way.
     """
     if not (MIN_SIZE <= int(size) <= MAX_SIZE):
         raise InputError(f"--size must be between {MIN_SIZE} and {MAX_SIZE} pixels, got {size}")
@@ -452,6 +548,7 @@ def build_demo(root: str | os.PathLike[str], *, size: int = 8192, seed: int = 0,
         cpu[0] = now
         project.set_meta("demo", state)
 
+    report = _Reporter(project)
     site = SiteFrame.from_reference(DEMO_LAT, DEMO_LON)
     if project.site is None:
         project.set_site(site, name=SITE_NAME)
@@ -459,13 +556,27 @@ def build_demo(root: str | os.PathLike[str], *, size: int = 8192, seed: int = 0,
     terrain = Terrain(seed, size * PIXEL_M)
     out = demo_dir(project.root)
     out.mkdir(parents=True, exist_ok=True)
-    basemap, dem = out / "basemap.tif", out / "dem.tif"
-    if not (steps.get("basemap") and basemap.exists()):
+    basemap, dem, quick = out / "basemap.tif", out / "dem.tif", out / "preview.tif"
+    layers: dict[str, str] = state["layers"]
+    full = bool(steps.get("basemap") and basemap.exists())
+    # a layer built before previews existed is a full one
+    shown = state.get("basemap_build", "full") if "basemap" in layers else None
+    if not full and not preview:
         t = time.perf_counter()
         cpu[0] = time.process_time()
-        write_basemap(terrain, site, basemap, size, progress=progress)
+        report("basemap", "rendering the full-resolution basemap")
+        write_basemap(terrain, site, basemap, size, progress=progress, on_progress=lambda d, n:
+                      report("basemap", "rendering the full-resolution basemap", d, n))
         done("basemap", time.perf_counter() - t)
-    if not (steps.get("dem") and dem.exists()):
+        full = True
+    elif not full and shown is None and not (steps.get("preview") and quick.exists()):
+        t = time.perf_counter()
+        cpu[0] = time.process_time()
+        report("preview", "rendering a preview basemap")
+        write_preview(terrain, site, quick, size, progress=progress)
+        done("preview", time.perf_counter() - t)
+    first = preview and not full  # serve soon: the DEM waits for the background build
+    if not first and not (steps.get("dem") and dem.exists()):
         t = time.perf_counter()
         cpu[0] = time.process_time()
         write_dem(terrain, site, dem, size, progress=progress)
@@ -480,14 +591,29 @@ def build_demo(root: str | os.PathLike[str], *, size: int = 8192, seed: int = 0,
         else:
             # The DEM's shaded relief goes below the HiRISE image (the layer list can swap
             # them); its heights answer the query tool either way.
-            for key, path, name, kind in (("dem", dem, DEM_NAME, "dem"),
-                                          ("basemap", basemap, BASEMAP_NAME, "image")):
-                if key not in state["layers"]:
+            stack: tuple[tuple[str, Path, str, LayerKind], ...] = (
+                ("dem", dem, DEM_NAME, "dem"),
+                ("basemap", basemap if full else quick, BASEMAP_NAME, "image"))
+            for key, path, name, kind in stack:
+                again = key == "basemap" and full and shown == "preview"
+                if key == "dem" and first:
+                    continue
+                if key not in layers or again:
+                    report("tiles", f"building the {name} tiles"
+                           + (" (full resolution)" if again else ""))
                     lay = add_image_layer(project, path, name=name, kind=kind,
-                                          progress=progress)
-                    state["layers"][key] = lay["id"]
+                                          progress=progress, replace=again)
+                    layers[key] = lay["id"]
+                    if key == "basemap":
+                        state["basemap_build"] = shown = "full" if full else "preview"
+                    elif "basemap" in layers:  # the DEM after the preview: below it
+                        low = min(x["position"] for x in project.layers())
+                        project.update_layer(lay["id"], position=low - 1)
                     project.set_meta("demo", state)
-            done("pyramid", time.perf_counter() - t)
+            if shown == "full":
+                quick.unlink(missing_ok=True)
+                steps.pop("preview", None)
+                done("pyramid", time.perf_counter() - t)
     if not steps.get("traverse") or not (out / "truth.npz").exists():
         t = time.perf_counter()
         cpu[0] = time.process_time()
@@ -502,9 +628,8 @@ def build_demo(root: str | os.PathLike[str], *, size: int = 8192, seed: int = 0,
             heading=trav.heading, pairs=trav.pairs))
         save_truth(project.root, trav)
         plan = out / "navcam_plan.json"
-        tmp = plan.with_name(".navcam_plan.json.tmp")
-        tmp.write_text(json.dumps(navcam_plan(trav), indent=1))
-        os.replace(tmp, plan)
+        with atomic_file(plan) as tmp:
+            tmp.write_text(json.dumps(navcam_plan(trav), indent=1))
         project.add_location_meta(location_meta(trav, places, seed))
         state["traverse"] = traverse_stats(trav.true_xy, trav.reported_xy, trav.navcam_idx,
                                            trav.drive_index)
@@ -514,12 +639,18 @@ def build_demo(root: str | os.PathLike[str], *, size: int = 8192, seed: int = 0,
         cpu[0] = time.process_time()
         limit = None if navcam is True else int(navcam)
         n = build_navcam(project, terrain, truth(project.root), seed=seed, progress=progress,
-                         limit=limit)
+                         limit=limit, on_progress=lambda d, n:
+                         report("navcam", "building the Navcam mosaics", d, n))
         if n and limit is None:
             done("navcam", time.perf_counter() - t)
     state["complete"] = all(steps.get(k) for k in
                             ("basemap", "dem", "pyramid", "traverse", "navcam"))
     project.set_meta("demo", state)
+    todo = [what for what, ok in (("the DEM and full-resolution basemap", steps.get("pyramid")),
+                                  ("the Navcam mosaics", steps.get("navcam") or not navcam))
+            if not ok]
+    report("pending" if todo else "done", "still to build: " + " and ".join(todo) if todo
+           else "the demo site is built")
     return project
 
 

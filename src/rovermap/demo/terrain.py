@@ -85,7 +85,8 @@ def _mix(h: np.ndarray) -> np.ndarray:
     h = h * _M1
     h = h ^ (h >> np.uint64(27))
     h = h * _M2
-    return h ^ (h >> np.uint64(31))
+    out: np.ndarray = h ^ (h >> np.uint64(31))
+    return out
 
 
 def hash_uniform(*keys: Any) -> FloatArray:
@@ -150,7 +151,7 @@ def band_rms(lam_lo: float, lam_hi: float, *, hurst: float = HURST) -> float:
     """
 
     def v(lo: float, hi: float) -> float:  # variance ~ lam_hi^2H - lam_lo^2H
-        return hi ** (2 * hurst) - lo ** (2 * hurst)
+        return float(hi ** (2 * hurst) - lo ** (2 * hurst))
 
     return RMS_1KM * math.sqrt(max(v(lam_lo, lam_hi), 0.0) / v(0.01, 1000.0))
 
@@ -212,6 +213,32 @@ class _Channels:
         mi = np.arange(i0, i1 + 1) % pm
         mj = np.arange(j0, j1 + 1) % pm
         out[:, :, :2] += self.medium[np.ix_(mj, mi)]
+        return out
+
+    def grid(self, ii: np.ndarray, jj: np.ndarray) -> FloatArray:
+        """Channel values (jj.size, ii.size, 4) at the lattice nodes ``ii x jj`` (1-D arrays).
+
+        The cubic B-spline is separable: 4 taps along x on the coarse rows that the nodes
+        need, then 4 taps along y, ``sum_a wv_a(j) sum_b wu_b(i) c[iv_j - 1 + a, iu_i - 1 + b]``
+        (the same sum as :meth:`nodes`, for a grid of nodes at ``O(4 (rows + nodes))``).
+        """
+        nb = self.coarse.shape[0]
+        u = (ii * LATTICE_M - self.coarse_x0) / self.coarse_dx
+        v = (jj * LATTICE_M - self.coarse_x0) / self.coarse_dx
+        iu = np.floor(u).astype(np.int64)
+        iv = np.floor(v).astype(np.int64)
+        wu = _bspline_weights(u - iu)
+        wv = _bspline_weights(v - iv)
+        rows = np.unique(np.concatenate([(iv - 1 + a) % nb for a in range(4)]))
+        sub = self.coarse[rows]  # (r, nb, 4)
+        tmp = np.zeros((rows.size, ii.size, 4))
+        for b in range(4):
+            tmp += wu[b][None, :, None] * sub[:, (iu - 1 + b) % nb]
+        out = np.zeros((jj.size, ii.size, 4))
+        for a in range(4):
+            out += wv[a][:, None, None] * tmp[np.searchsorted(rows, (iv - 1 + a) % nb)]
+        pm = self.medium.shape[0]
+        out[:, :, :2] += self.medium[np.ix_(jj % pm, ii % pm)]
         return out
 
     def nodes(self, i: np.ndarray, j: np.ndarray) -> FloatArray:
@@ -569,7 +596,19 @@ class Terrain:
         fv = v - iv
         i0, i1, j0, j1 = int(iu.min()), int(iu.max()) + 1, int(iv.min()), int(iv.max()) + 1
         nbox = (i1 - i0 + 1) * (j1 - j0 + 1)
-        if nbox <= min(max(32 * x.size, 4096), 1 << 22):
+        cap = min(max(32 * x.size, 4096), 1 << 22)
+        ui = uj = np.zeros(0, dtype=np.int64)
+        if nbox > min(4 * x.size, cap):
+            # points sparser than the lattice (a DEM or preview grid): only the node columns
+            # and rows they use, when those form a small grid
+            ui, ia, ib = _used(iu, i0, i1)
+            uj, ja, jb = _used(iv, j0, j1)
+        if ui.size and ui.size * uj.size <= min(nbox, cap) // 2:
+            lat = self._ch.grid(ui, uj).reshape(-1, 4)
+            w = ui.size
+            ja, jb = ja * w, jb * w
+            a00, a10, a01, a11 = lat[ja + ia], lat[ja + ib], lat[jb + ia], lat[jb + ib]
+        elif nbox <= cap:
             lat = self._ch.lattice(i0, i1, j0, j1).reshape(-1, 4)
             w = i1 - i0 + 1
             base = (iv - j0) * w + (iu - i0)
@@ -581,7 +620,9 @@ class Terrain:
                                np.concatenate([iv, iv, iv + 1, iv + 1]))
             a00, a10, a01, a11 = q[:n], q[n:2 * n], q[2 * n:3 * n], q[3 * n:]
         fu2, fv2 = fu[:, None], fv[:, None]
-        return ((a00 + (a10 - a00) * fu2) * (1 - fv2) + (a01 + (a11 - a01) * fu2) * fv2).T
+        out: FloatArray = ((a00 + (a10 - a00) * fu2) * (1 - fv2)
+                           + (a01 + (a11 - a01) * fu2) * fv2).T
+        return out
 
     def _fine(self, x: FloatArray, y: FloatArray) -> FloatArray:
         """Fine roughness channels (height, albedo): bilinear on the rotated 2 cm lattice."""
@@ -599,7 +640,9 @@ class Terrain:
         g = self._fine_flat
         a00, a10, a01, a11 = g[j0 + i0], g[j0 + i1], g[j1 + i0], g[j1 + i1]
         fu2, fv2 = fu[:, None], fv[:, None]
-        return ((a00 + (a10 - a00) * fu2) * (1 - fv2) + (a01 + (a11 - a01) * fu2) * fv2).T
+        out: FloatArray = ((a00 + (a10 - a00) * fu2) * (1 - fv2)
+                           + (a01 + (a11 - a01) * fu2) * fv2).T
+        return out
 
     def _sample_flat(self, x: FloatArray, y: FloatArray, rocks: bool, ripples: bool,
                      want_albedo: bool, fine: bool = True
@@ -641,7 +684,9 @@ class Terrain:
         ``rocks``, ``ripples`` and ``fine`` (the sub-decimetre roughness, which only aliases
         into noise when sampled coarser than ~5 cm) can be left out.
         """
-        return self._evaluate(x, y, rocks, ripples, True, fine)  # type: ignore[return-value]
+        z, alb = self._evaluate(x, y, rocks, ripples, True, fine)
+        assert alb is not None  # want_albedo=True always computes it
+        return z, alb
 
     def height(self, x: Any, y: Any, *, rocks: bool = True, ripples: bool = True,
                fine: bool = True) -> FloatArray:
@@ -683,6 +728,22 @@ class Terrain:
         r = np.hypot(self.crater_x[c] - x, self.crater_y[c] - y)
         c = c[r < self.crater_d[c] / 2]
         return None if c.size == 0 else int(c[np.argmax(self.crater_d[c])])
+
+
+def _used(i: np.ndarray, lo: int, hi: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The sorted distinct values of ``i`` and ``i + 1`` (all in [lo, hi]), and where ``i``
+    and ``i + 1`` are in them: ``np.unique`` + ``searchsorted`` in O(n + hi - lo).
+
+    Examples
+    --------
+    >>> [a.tolist() for a in _used(np.array([5, 2, 5]), 2, 6)]
+    [[2, 3, 5, 6], [2, 0, 2], [3, 1, 3]]
+    """
+    used = np.zeros(hi - lo + 1, dtype=bool)
+    used[i - lo] = True
+    used[i + 1 - lo] = True
+    at = np.cumsum(used) - 1
+    return np.flatnonzero(used) + lo, at[i - lo], at[i + 1 - lo]
 
 
 def _blocks(n: int) -> Iterable[slice]:

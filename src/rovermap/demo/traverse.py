@@ -48,6 +48,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 from tqdm import tqdm
 
 from ..types import FloatArray
@@ -121,6 +122,52 @@ def drive_errors(true_xy: FloatArray, reported_xy: FloatArray, drive_index: np.n
     d_true = true_xy[last] - true_xy[start]
     err = np.hypot(*(d_rep - d_true).T) / np.maximum(length, 1e-9)
     return length, err
+
+
+MOSAIC_HEADING_ERROR_MAX_DEG = 5.0
+"""Bound of the heading error a Navcam mosaic is projected with (the imaging sol's sun finding)."""
+
+
+def mosaic_heading_error(heading_deg: npt.ArrayLike, true_heading_deg: npt.ArrayLike
+                         ) -> FloatArray:
+    """The heading error (degrees, clockwise) the demo projects a location's Navcam cloud with.
+
+    The rover turns its rover-frame cloud into site east/north with the heading it believes,
+    so the cloud is the true one rotated clockwise about the rover by
+    ``e = clip(wrap(reported - true), -5, 5)`` degrees (the sun-finding update before a
+    mosaic bounds the error to :data:`MOSAIC_HEADING_ERROR_MAX_DEG`).  A correction that
+    rotates the mosaic by ``-e`` undoes it.
+
+    Examples
+    --------
+    >>> mosaic_heading_error([359.0, 10.0, 0.0], [1.0, 2.0, 0.0]).tolist()
+    [-2.0, 5.0, 0.0]
+    """
+    d = (np.asarray(heading_deg, np.float64) - np.asarray(true_heading_deg, np.float64)
+         + 180.0) % 360.0 - 180.0
+    return np.clip(d, -MOSAIC_HEADING_ERROR_MAX_DEG, MOSAIC_HEADING_ERROR_MAX_DEG)
+
+
+def rotate_cloud(points: npt.ArrayLike, degrees: float) -> FloatArray:
+    """Rotate rover-relative points ``(n, 2+)`` clockwise by ``degrees`` about the origin.
+
+    Azimuths (clockwise from north) grow by ``degrees``: ``x' = x cos a + y sin a``,
+    ``y' = -x sin a + y cos a``; other columns (z) are kept.
+
+    Examples
+    --------
+    >>> rotate_cloud([[0.0, 1.0, 0.5]], 90.0).round(6).tolist()
+    [[1.0, 0.0, 0.5]]
+    """
+    p = np.array(points, dtype=np.float64, copy=True)
+    a = math.radians(float(degrees))
+    if a == 0.0 or p.size == 0:
+        return p
+    c, s = math.cos(a), math.sin(a)
+    x, y = p[:, 0].copy(), p[:, 1].copy()
+    p[:, 0] = x * c + y * s
+    p[:, 1] = -x * s + y * c
+    return p
 
 
 def _wrap(a: float) -> float:
@@ -227,6 +274,249 @@ def _route(terrain: Terrain, rng: np.random.Generator, long: bool, dense: bool
     return legs, box, vic_idx
 
 
+class _Rover:
+    """The state of one traverse being driven: the true and reported pose, the recorded
+    points and per-drive figures, the site counter; one method per step of the model."""
+
+    def __init__(self, terrain: Terrain, rng: np.random.Generator, plan: _Planner,
+                 vic: int | None, progress: bool) -> None:
+        self.terrain, self.rng, self.plan, self.vic = terrain, rng, plan, vic
+        self.s = terrain.scale
+        self.half = terrain.extent_m / 2
+        self.tx, self.ty = 8.0 * self.s, 0.0
+        self.rx, self.ry = self.tx, self.ty
+        self.theta = math.radians(100.0)
+        self.eps = math.radians(rng.normal(0, 1.0))
+        self.tru: list[tuple[float, float]] = [(self.tx, self.ty)]
+        self.rep: list[tuple[float, float]] = [(self.rx, self.ry)]
+        self.ths: list[float] = [self.theta]
+        self.epss: list[float] = [self.eps]
+        self.dix: list[int] = [-1]
+        self.ends: list[int] = []
+        self.end_dense: list[bool] = []
+        self.end_dir: list[float] = []
+        self.slips: list[float] = []
+        self.odos: list[float] = []
+        self.wander = 0.0
+        self.n_dense = 0
+        self.breaks: list[int] = []
+        self.drives_in_site = 0
+        self.next_site = int(rng.integers(3, 7))
+        self.bar = tqdm(total=None, desc="traverse", unit="pt", disable=not progress,
+                        leave=False)
+
+    # -- bookkeeping ----------------------------------------------------------------------
+    def record(self, drive: int) -> None:
+        """Append the rover's current true and reported state as a point of ``drive``."""
+        self.tru.append((self.tx, self.ty))
+        self.rep.append((self.rx, self.ry))
+        self.ths.append(self.theta)
+        self.epss.append(self.eps)
+        self.dix.append(drive)
+
+    def end_drive(self, dense: bool, steps: int) -> None:
+        """Close a drive: its end is a Navcam location; every few drives a new site, where sun
+        finding resets the heading error."""
+        self.ends.append(len(self.tru) - 1)
+        self.drives_in_site += 1
+        if self.drives_in_site >= self.next_site:
+            self.breaks.append(len(self.tru) - 1)
+            self.drives_in_site = 0
+            self.next_site = int(self.rng.integers(3, 7))
+            self.eps = math.radians(self.rng.normal(0.0, 1.5))
+        self.end_dense.append(dense)
+        self.end_dir.append(self.theta)
+        self.n_dense += int(dense)
+        self.bar.update(steps)
+
+    def on_wall(self, x: float, y: float) -> bool:
+        """Inside the dense campaign's band on the wall of its crater (0.6-1.3 radii)."""
+        if self.vic is None:
+            return True
+        c = self.terrain.craters
+        rho = float(math.hypot(x - c["x"][self.vic], y - c["y"][self.vic]) / (
+            c["diameter"][self.vic] / 2))
+        return 0.6 < rho < 1.3
+
+    def random_goal(self, in_box: tuple[float, float, float, float] | None
+                    ) -> tuple[float, float]:
+        """A reachable random goal (in ``in_box`` and on the wall, else anywhere on the site)."""
+        rng, half = self.rng, self.half
+        for _ in range(200):
+            if in_box is not None:
+                m = 15.0 * self.s
+                gx = rng.uniform(in_box[0] + m, in_box[2] - m)
+                gy = rng.uniform(in_box[1] + m, in_box[3] - m)
+                if self.vic is not None and not self.on_wall(gx, gy):
+                    continue
+            else:
+                m = 60.0 * self.s + 10.0
+                gx, gy = rng.uniform(-half + m, half - m, 2)
+            if abs(gx) < half - 10 and abs(gy) < half - 10 and not self.plan.blocked(gx, gy):
+                return float(gx), float(gy)
+        return float(self.tx), float(self.ty)
+
+    def done(self, leg: _Leg, gi: int) -> bool:
+        if leg.dense:
+            return self.n_dense >= DENSE_NAVCAM
+        if leg.goals:
+            return gi >= len(leg.goals)
+        return len(self.tru) >= LONG_POINTS and len(self.ends) >= LONG_NAVCAM
+
+    # -- the dense campaign -----------------------------------------------------------------
+    def dense_leg(self, leg: _Leg) -> None:
+        """The campaign: turn in place toward each stop and drive straight to it."""
+        assert leg.box is not None
+        rng = self.rng
+        stops: list[tuple[float, float]] = []
+        entry: tuple[float, float] | None = self.random_goal(leg.box)
+        for _ in range(20 * DENSE_NAVCAM):  # bounded: a crowded box ends the leg
+            if self.n_dense >= DENSE_NAVCAM:
+                break
+            if not stops:  # the next batch of the campaign, from where the rover is
+                xy, _ = campaign_stops(
+                    DENSE_NAVCAM + 1, rng, leg.box, start=entry or (self.tx, self.ty),
+                    heading=self.theta,
+                    blocked=lambda x, y: self.plan.blocked(x, y) or not self.on_wall(x, y))
+                stops = [(float(a), float(b)) for a, b in xy[0 if entry else 1:]]
+                entry = None
+            gx, gy = stops.pop(0)
+            d = len(self.slips)
+            f = rng.uniform(0.3, 1.0) if rng.random() < 0.03 else rng.uniform(0.0, 0.03)
+            e = rng.normal(0.0, 0.045)
+            self.eps += math.radians(rng.normal(0.0, 2.0))
+            dist = math.hypot(gx - self.tx, gy - self.ty)
+            nsteps = 0 if dist < MOVE_MIN_M else max(1, math.ceil(dist / 0.8))
+            c = 0.0
+            if nsteps:
+                self.theta = math.atan2(gx - self.tx, gy - self.ty)  # turn in place, then go
+                c = dist / nsteps
+            for _ in range(nsteps):
+                heading = math.atan2(gx - self.tx, gy - self.ty)
+                step = c * (1 - f) * (1 + e)
+                nx = self.tx + step * math.sin(heading)
+                ny = self.ty + step * math.cos(heading)
+                if self.plan.blocked(nx, ny):
+                    break
+                self.theta = heading
+                self.rx += c * math.sin(self.theta + self.eps)
+                self.ry += c * math.cos(self.theta + self.eps)
+                self.tx, self.ty = nx, ny
+                self.record(d)
+            if self.dix[-1] != d:  # re-imaging from the same spot: a point that does not move
+                self.record(d)
+            self.slips.append(f)
+            self.odos.append(e)
+            self.end_drive(_in_box(self.tx, self.ty, leg.box), max(nsteps, 1))
+
+    # -- goal legs --------------------------------------------------------------------------
+    def goal_leg(self, leg: _Leg) -> None:
+        """Drive toward each goal of ``leg`` (or random goals) until the leg is done."""
+        gi = 0
+        goal = leg.goals[0] if leg.goals else self.random_goal(leg.box)
+        budget = 0.0
+        stalls, seen = 0, len(self.tru)
+        while not self.done(leg, gi):
+            gdist = math.hypot(goal[0] - self.tx, goal[1] - self.ty)
+            if gdist < (3.0 if leg.dense else 6.0) or budget > 4 * gdist + 300:
+                stalls = stalls + 1 if len(self.tru) == seen else 0
+                seen = len(self.tru)
+                if stalls > 500:  # no reachable goal is left (a tiny or crowded site)
+                    break
+                gi += 1
+                budget = 0.0
+                if leg.goals and gi >= len(leg.goals):
+                    break
+                goal = leg.goals[gi] if leg.goals else self.random_goal(leg.box)
+                continue
+            moved = self.drive(leg, goal, gdist)
+            if moved < 0:  # no step was possible: the drive is abandoned
+                gi += 1
+                budget = 0.0
+                if leg.goals and gi >= len(leg.goals):
+                    break
+                goal = leg.goals[gi] if leg.goals else self.random_goal(leg.box)
+                continue
+            budget += moved
+
+    def drive(self, leg: _Leg, goal: tuple[float, float], gdist: float) -> float:
+        """One drive toward ``goal``: steered arcs with slip, odometry and heading errors.
+
+        Returns the commanded distance driven, or -1 when no step was possible (the drive is
+        dropped).
+        """
+        rng = self.rng
+        d = len(self.slips)
+        if leg.dense:
+            length = rng.uniform(*leg.drive_m)
+        else:
+            length = float(np.clip(leg.drive_m[0] * math.exp(rng.normal(0, leg.drive_m[1])),
+                                   8.0, 90.0))
+        length = min(length, gdist + 2.0)
+        c = rng.uniform(0.5, 1.0) if not leg.dense else rng.uniform(0.4, 0.8)
+        slope = _slope(self.terrain, self.tx, self.ty)
+        p_slip = 0.03 + 0.3 * min(max((slope - 0.08) / 0.2, 0.0), 1.0)
+        f = rng.uniform(0.3, 1.0) if rng.random() < p_slip else rng.uniform(0.0, 0.03)
+        e = rng.normal(0.0, 0.045)
+        self.slips.append(f)
+        self.odos.append(e)
+        self.eps += math.radians(rng.normal(0.0, 2.0))
+        gyro = math.radians(rng.normal(0.0, 0.08))
+        # turn in place toward the goal when it is far off the bow
+        want = math.atan2(goal[0] - self.tx, goal[1] - self.ty)
+        if abs(_wrap(want - self.theta)) > math.radians(60):
+            self.theta = want + rng.normal(0, 0.1)
+        nsteps = max(2, round(length / c))
+        moved = 0.0
+        for _ in range(nsteps):
+            heading = self.steer(goal, c)
+            step = c * (1 - f) * (1 + e)
+            nxy = self.free_step(heading, step)
+            if nxy is None:
+                break
+            heading, nx, ny = nxy
+            self.theta = heading
+            self.eps += gyro * c
+            self.rx += c * math.sin(self.theta + self.eps)
+            self.ry += c * math.cos(self.theta + self.eps)
+            self.tx, self.ty = nx, ny
+            self.record(d)
+            moved += c
+        if self.dix[-1] != d:
+            self.slips.pop()
+            self.odos.pop()
+            return -1.0
+        self.end_drive(leg.dense and _in_box(self.tx, self.ty, leg.box), nsteps)
+        return moved
+
+    def steer(self, goal: tuple[float, float], c: float) -> float:
+        """The next heading: toward the goal, pushed off keep-out discs, with a slow wander,
+        turning at most ``c / 4`` radians per step (bounded curvature)."""
+        gx, gy = goal[0] - self.tx, goal[1] - self.ty
+        gn = math.hypot(gx, gy) or 1.0
+        px, py = self.plan.push(self.tx, self.ty)
+        self.wander = 0.9 * self.wander + self.rng.normal(0, 0.06)
+        des = math.atan2(gx / gn + px, gy / gn + py) + self.wander
+        dth = max(-c / 4.0, min(c / 4.0, _wrap(des - self.theta)))
+        return self.theta + dth
+
+    def free_step(self, heading: float, step: float) -> tuple[float, float, float] | None:
+        """``(heading, x, y)`` of the step, turned by 15-degree increments off a blocked
+        direction; None when every direction is blocked."""
+        nx = self.tx + step * math.sin(heading)
+        ny = self.ty + step * math.cos(heading)
+        if not self.plan.blocked(nx, ny):
+            return heading, nx, ny
+        for k in range(1, 13):
+            for sgn in (1, -1):
+                h2 = heading + sgn * k * math.radians(15)
+                nx = self.tx + step * math.sin(h2)
+                ny = self.ty + step * math.cos(h2)
+                if not self.plan.blocked(nx, ny):
+                    return h2, nx, ny
+        return None
+
+
 def generate_traverse(terrain: Terrain, *, seed: int = 0, long: bool = False,
                       dense: bool = False, progress: bool = False) -> DemoTraverse:
     """The demo traverse over ``terrain`` (see the module docstring for the model).
@@ -235,224 +525,24 @@ def generate_traverse(terrain: Terrain, *, seed: int = 0, long: bool = False,
     ``long``: at least 50,000 points and 800 Navcam locations (the rover winds back and forth
     between random goals); ``dense``: a campaign of 320 Navcam locations, mostly partial
     mosaics, within a 200 x 200 m box on the wall of the crater Victoria, clustered like
-    Spirit's at Home Plate (module docstring).
+    Spirit's at Home Plate (module docstring).  The state lives in a :class:`_Rover`.
     """
     rng = np.random.default_rng([int(seed), 2])
     plan = _Planner(terrain)
     legs, box, vic = _route(terrain, rng, long, dense)
-    s = terrain.scale
-    half = terrain.extent_m / 2
-
-    tx, ty = 8.0 * s, 0.0
-    rx, ry = tx, ty
-    theta = math.radians(100.0)
-    eps = math.radians(rng.normal(0, 1.0))
-    tru: list[tuple[float, float]] = [(tx, ty)]
-    rep: list[tuple[float, float]] = [(rx, ry)]
-    ths: list[float] = [theta]
-    epss: list[float] = [eps]
-    dix: list[int] = [-1]
-
-    def record(drive: int) -> None:
-        """Append the rover's current true and reported state as a point of ``drive``."""
-        tru.append((tx, ty))
-        rep.append((rx, ry))
-        ths.append(theta)
-        epss.append(eps)
-        dix.append(drive)
-    ends: list[int] = []
-    end_dense: list[bool] = []
-    end_dir: list[float] = []
-    slips: list[float] = []
-    odos: list[float] = []
-    wander = 0.0
-    n_dense = 0
-    breaks: list[int] = []
-    drives_in_site = 0
-    next_site = int(rng.integers(3, 7))
-    bar = tqdm(total=None, desc="traverse", unit="pt", disable=not progress, leave=False)
-
-    def random_goal(in_box: tuple[float, float, float, float] | None) -> tuple[float, float]:
-        for _ in range(200):
-            if in_box is not None:
-                m = 15.0 * s
-                gx = rng.uniform(in_box[0] + m, in_box[2] - m)
-                gy = rng.uniform(in_box[1] + m, in_box[3] - m)
-                if vic is not None:
-                    c = terrain.craters
-                    rho = math.hypot(gx - c["x"][vic], gy - c["y"][vic]) / (c["diameter"][vic] / 2)
-                    if not 0.6 < rho < 1.3:
-                        continue
-            else:
-                m = 60.0 * s + 10.0
-                gx, gy = rng.uniform(-half + m, half - m, 2)
-            if abs(gx) < half - 10 and abs(gy) < half - 10 and not plan.blocked(gx, gy):
-                return float(gx), float(gy)
-        return float(tx), float(ty)
-
-    def done(leg: _Leg, gi: int) -> bool:
-        if leg.dense:
-            return n_dense >= DENSE_NAVCAM
-        if leg.goals:
-            return gi >= len(leg.goals)
-        return len(tru) >= LONG_POINTS and len(ends) >= LONG_NAVCAM
-
-    def on_wall(x: float, y: float) -> bool:
-        if vic is None:
-            return True
-        c = terrain.craters
-        rho = math.hypot(x - c["x"][vic], y - c["y"][vic]) / (c["diameter"][vic] / 2)
-        return 0.6 < rho < 1.3
-
+    rover = _Rover(terrain, rng, plan, vic, progress)
     for leg in legs:
         plan.disabled = {leg.crater} if leg.crater is not None else set()
-        gi = 0
         if leg.dense and leg.box is not None:
-            # the campaign starts at a free spot on the wall inside the box (a long drive in)
-            stops: list[tuple[float, float]] = []
-            entry: tuple[float, float] | None = random_goal(leg.box)
-            for _ in range(20 * DENSE_NAVCAM):  # bounded: a crowded box ends the leg
-                if n_dense >= DENSE_NAVCAM:
-                    break
-                if not stops:  # the next batch of the campaign, from where the rover is
-                    xy, _ = campaign_stops(
-                        DENSE_NAVCAM + 1, rng, leg.box, start=entry or (tx, ty), heading=theta,
-                        blocked=lambda x, y: plan.blocked(x, y) or not on_wall(x, y))
-                    stops = [(float(a), float(b)) for a, b in xy[0 if entry else 1:]]
-                    entry = None
-                gx, gy = stops.pop(0)
-                d = len(slips)
-                f = rng.uniform(0.3, 1.0) if rng.random() < 0.03 else rng.uniform(0.0, 0.03)
-                e = rng.normal(0.0, 0.045)
-                eps += math.radians(rng.normal(0.0, 2.0))
-                dist = math.hypot(gx - tx, gy - ty)
-                nsteps = 0 if dist < MOVE_MIN_M else max(1, math.ceil(dist / 0.8))
-                if nsteps:
-                    theta = math.atan2(gx - tx, gy - ty)  # turn in place, then straight
-                    c = dist / nsteps
-                for _ in range(nsteps):
-                    heading = math.atan2(gx - tx, gy - ty)
-                    step = c * (1 - f) * (1 + e)
-                    nx = tx + step * math.sin(heading)
-                    ny = ty + step * math.cos(heading)
-                    if plan.blocked(nx, ny):
-                        break
-                    theta = heading
-                    rx += c * math.sin(theta + eps)
-                    ry += c * math.cos(theta + eps)
-                    tx, ty = nx, ny
-                    record(d)
-                if dix[-1] != d:  # re-imaging from the same spot: a point that does not move
-                    record(d)
-                slips.append(f)
-                odos.append(e)
-                ends.append(len(tru) - 1)
-                drives_in_site += 1
-                if drives_in_site >= next_site:
-                    breaks.append(len(tru) - 1)
-                    drives_in_site = 0
-                    next_site = int(rng.integers(3, 7))
-                    eps = math.radians(rng.normal(0.0, 1.5))
-                end_dense.append(_in_box(tx, ty, leg.box))
-                end_dir.append(theta)
-                n_dense += int(end_dense[-1])
-                bar.update(max(nsteps, 1))
-            continue
-        goal = leg.goals[0] if leg.goals else random_goal(leg.box)
-        budget = 0.0
-        stalls, seen = 0, len(tru)
-        while not done(leg, gi):
-            gdist = math.hypot(goal[0] - tx, goal[1] - ty)
-            if gdist < (3.0 if leg.dense else 6.0) or budget > 4 * gdist + 300:
-                stalls = stalls + 1 if len(tru) == seen else 0
-                seen = len(tru)
-                if stalls > 500:  # no reachable goal is left (a tiny or crowded site)
-                    break
-                gi += 1
-                budget = 0.0
-                if leg.goals and gi >= len(leg.goals):
-                    break
-                goal = leg.goals[gi] if leg.goals else random_goal(leg.box)
-                continue
-            # -- one drive ------------------------------------------------------------------
-            d = len(slips)
-            if leg.dense:
-                length = rng.uniform(*leg.drive_m)
-            else:
-                length = float(np.clip(leg.drive_m[0] * math.exp(rng.normal(0, leg.drive_m[1])),
-                                       8.0, 90.0))
-            length = min(length, gdist + 2.0)
-            c = rng.uniform(0.5, 1.0) if not leg.dense else rng.uniform(0.4, 0.8)
-            slope = _slope(terrain, tx, ty)
-            p_slip = 0.03 + 0.3 * min(max((slope - 0.08) / 0.2, 0.0), 1.0)
-            f = rng.uniform(0.3, 1.0) if rng.random() < p_slip else rng.uniform(0.0, 0.03)
-            e = rng.normal(0.0, 0.045)
-            slips.append(f)
-            odos.append(e)
-            eps += math.radians(rng.normal(0.0, 2.0))
-            gyro = math.radians(rng.normal(0.0, 0.08))
-            # turn in place toward the goal when it is far off the bow
-            want = math.atan2(goal[0] - tx, goal[1] - ty)
-            if abs(_wrap(want - theta)) > math.radians(60):
-                theta = want + rng.normal(0, 0.1)
-            nsteps = max(2, round(length / c))
-            for _ in range(nsteps):
-                gx, gy = goal[0] - tx, goal[1] - ty
-                gn = math.hypot(gx, gy) or 1.0
-                px, py = plan.push(tx, ty)
-                wander = 0.9 * wander + rng.normal(0, 0.06)
-                des = math.atan2(gx / gn + px, gy / gn + py) + wander
-                dth = max(-c / 4.0, min(c / 4.0, _wrap(des - theta)))
-                heading = theta + dth
-                step = c * (1 - f) * (1 + e)
-                nx = tx + step * math.sin(heading)
-                ny = ty + step * math.cos(heading)
-                if plan.blocked(nx, ny):
-                    ok = False
-                    for k in range(1, 13):
-                        for sgn in (1, -1):
-                            h2 = heading + sgn * k * math.radians(15)
-                            nx = tx + step * math.sin(h2)
-                            ny = ty + step * math.cos(h2)
-                            if not plan.blocked(nx, ny):
-                                heading, ok = h2, True
-                                break
-                        if ok:
-                            break
-                    if not ok:
-                        break
-                theta = heading
-                eps += gyro * c
-                rx += c * math.sin(theta + eps)
-                ry += c * math.cos(theta + eps)
-                tx, ty = nx, ny
-                record(d)
-                budget += c
-            if dix[-1] != d:  # no step was possible: the drive is abandoned
-                slips.pop()
-                odos.pop()
-                gi += 1
-                budget = 0.0
-                if leg.goals and gi >= len(leg.goals):
-                    break
-                goal = leg.goals[gi] if leg.goals else random_goal(leg.box)
-                continue
-            ends.append(len(tru) - 1)
-            drives_in_site += 1
-            if drives_in_site >= next_site:  # a new site: sun finding resets the heading
-                breaks.append(len(tru) - 1)
-                drives_in_site = 0
-                next_site = int(rng.integers(3, 7))
-                eps = math.radians(rng.normal(0.0, 1.5))
-            end_dense.append(leg.dense and _in_box(tx, ty, leg.box))
-            end_dir.append(theta)
-            n_dense += int(end_dense[-1])
-            bar.update(nsteps)
-    bar.close()
-    return _finish(terrain, rng, np.array(tru), np.array(rep), np.array(ths), np.array(epss),
-                   np.array(dix), np.array(ends), np.array(breaks, np.int64),
-                   np.array(end_dense, bool), np.array(end_dir),
-                   np.array(slips), np.array(odos), box, vic)
+            rover.dense_leg(leg)
+        else:
+            rover.goal_leg(leg)
+    rover.bar.close()
+    r = rover
+    return _finish(terrain, rng, np.array(r.tru), np.array(r.rep), np.array(r.ths),
+                   np.array(r.epss), np.array(r.dix), np.array(r.ends),
+                   np.array(r.breaks, np.int64), np.array(r.end_dense, bool),
+                   np.array(r.end_dir), np.array(r.slips), np.array(r.odos), box, vic)
 
 
 def _in_box(x: float, y: float, box: tuple[float, float, float, float] | None) -> bool:

@@ -3,8 +3,8 @@
 The paper's GIS section (section V) delivers corrected traverse paths to Google Earth's Mars mode
 as KML and notes that the same data "is also useful in other GIS tools such as ESRI ArcGIS";
 this package writes the corrected path (or, with ``original=True``, the reported one) as a line
-plus one point per Navcam location (a traverse point with ``pairs >= 3``), with its sol, site,
-drive, pair count and whether the location carries a correction (an *anchor*).
+plus one point per Navcam location (:func:`rovermap.traverse.locations.locations`), with its
+sol, site, drive, pair count and whether the location carries a correction (an *anchor*).
 
 Coordinates are Mars planetocentric longitude (east, -180..180 as returned by
 :meth:`rovermap.body.SiteFrame.to_lonlat`) and latitude in degrees on the body's sphere
@@ -38,24 +38,33 @@ Examples
 from __future__ import annotations
 
 import errno
+import json
 import os
 import re
 import tempfile
-import uuid
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from ..body import SiteFrame
+from ..build import atomic_file
 from ..errors import DiskSpaceError, InputError, InputNotFoundError, NotFoundError
 from ..project import Project
+from ..tables import jsonable
+from ..traverse.locations import MIN_PAIRS
+from ..traverse.locations import locations as traverse_locations
 from ..types import XY, FloatArray
 
-LOCATION_MIN_PAIRS = 3
-"""A traverse point with at least this many Navcam stereo pairs is a Navcam location."""
+ROW_FIELDS = ("idx", "sol", "site", "drive", "pairs", "corrected", "x", "y", "lon", "lat", "z")
+"""The fields of :meth:`ExportData.row`."""
+
+LOCATION_MIN_PAIRS = MIN_PAIRS
+"""A traverse point with at least this many Navcam stereo pairs is a Navcam location (with
+pairs information; without, every drive end is: :func:`rovermap.traverse.locations.locations`)."""
 
 MARS_CRS_URN = "urn:ogc:def:crs:IAU_2015::49900"
 
@@ -99,6 +108,16 @@ class ExportData:
     corrected: np.ndarray
     locations: np.ndarray
     locations_only: bool = False
+    z: FloatArray | None = None
+    """Heights (m, NaN unknown): from the file, or from a DEM with ``z_from_dem``."""
+    props: list[dict[str, Any]] | None = None
+    """Each row's other attributes from the imported file (sol/site/drive aside)."""
+    index: np.ndarray | None = None
+    """The traverse point index of each row (rows may be a subset: the reference path)."""
+    reference: FloatArray | None = None
+    """``(k, 2)`` lon/lat of the reference path written as a layer of its own, or None."""
+    places: tuple[dict[str, Any], ...] = ()
+    """Places (name, kind, x, y, lon, lat, props) written as a layer of their own."""
 
     def __len__(self) -> int:
         return int(self.xy.shape[0])
@@ -113,14 +132,42 @@ class ExportData:
         return f"{self.site_name}: {self.which} traverse"
 
     def row(self, i: int) -> dict[str, Any]:
-        """The attributes of point ``i`` as plain Python values."""
+        """The attributes of row ``i`` as plain Python values; unknown ones are None (empty
+        in every format, never -1)."""
+
+        def known(v: Any) -> int | None:
+            return None if int(v) < 0 else int(v)
+
+        z = None if self.z is None or not np.isfinite(self.z[i]) else float(self.z[i])
         return {
-            "idx": int(i), "sol": int(self.sol[i]), "site": int(self.site[i]),
-            "drive": int(self.drive[i]), "pairs": int(self.pairs[i]),
+            "idx": int(i if self.index is None else self.index[i]),
+            "sol": known(self.sol[i]), "site": known(self.site[i]),
+            "drive": known(self.drive[i]), "pairs": int(self.pairs[i]),
             "corrected": bool(self.corrected[i]),
             "x": float(self.xy[i, 0]), "y": float(self.xy[i, 1]),
-            "lon": float(self.lon[i]), "lat": float(self.lat[i]),
+            "lon": float(self.lon[i]), "lat": float(self.lat[i]), "z": z,
         }
+
+    def attributes(self, i: int) -> dict[str, Any]:
+        """Row ``i``'s other attributes from the imported file, as scalars (lists and objects
+        as JSON text); names that clash with :meth:`row`'s are prefixed ``src_``."""
+        if not self.props:
+            return {}
+        out: dict[str, Any] = {}
+        for k, v in self.props[i].items():
+            v = jsonable(v)
+            if isinstance(v, (list, dict)):
+                v = json.dumps(v, allow_nan=False)
+            key = f"src_{k}" if k in ROW_FIELDS or k in ("name", "kind") else str(k)
+            out[key] = v
+        return out
+
+    def attribute_names(self, rows: Iterable[int] | None = None) -> list[str]:
+        """The union of :meth:`attributes` names over ``rows`` (default all), first seen first."""
+        seen: dict[str, None] = {}
+        for i in (range(len(self)) if rows is None else rows):
+            seen.update(dict.fromkeys(self.attributes(int(i))))
+        return list(seen)
 
     def location_name(self, i: int) -> str:
         parts = []
@@ -155,12 +202,22 @@ def _corrected(project: Project) -> tuple[FloatArray, dict[int, XY]]:
 def collect(
     project: Project,
     *,
-    positions: Any = None,
+    positions: npt.ArrayLike | None = None,
     anchors: Mapping[int, XY] | None = None,
     original: bool = False,
     locations_only: bool = False,
+    reference: bool = False,
+    with_reference: bool = False,
+    with_places: bool = False,
+    z_from_dem: bool = False,
 ) -> ExportData:
     """Gather the traverse, the path to write and its lon/lat from ``project``.
+
+    ``reference`` writes the imported reference path (rows without a reference position are
+    left out) instead of the corrected one; ``with_reference`` adds it as a layer of its own
+    beside the corrected (or reported) path; ``with_places`` adds the project's places as a
+    layer; ``z_from_dem`` fills heights the file did not give from the top-most DEM layer
+    under each point.
 
     ``positions`` (n, 2) site metres overrides the corrected path; without it the corrected
     path comes from :func:`_corrected`.  ``anchors`` (default: the project's, from
@@ -183,25 +240,82 @@ def collect(
             anchors = _corrected(project)[1]
     if pos.shape != (n, 2):
         raise InputError(f"positions must have shape ({n}, 2) like the traverse, got {pos.shape}")
+    if original and reference:
+        raise InputError("choose --original or --reference, not both")
+    rows = np.arange(n)
+    ref = trav.corrected_xy
+    if (reference or with_reference) and (ref is None or not np.isfinite(ref).all(axis=1).any()):
+        raise NotFoundError(f"{project.root}: the traverse has no reference positions to "
+                            "export (its file had no CORRECTED or other reference columns)")
     if original:
         pos = trav.xy
+    if reference:
+        assert ref is not None
+        rows = np.flatnonzero(np.isfinite(ref).all(axis=1))
+        pos = ref[rows]
     if not np.isfinite(pos).all():
         raise InputError("the traverse positions to export contain NaN or infinite values")
     pos = np.array(pos, dtype=np.float64)
+    m = len(rows)
     lon, lat = frame.to_lonlat(pos[:, 0], pos[:, 1])
     corrected = np.zeros(n, dtype=bool)
     for k in anchors:
         if 0 <= int(k) < n:
             corrected[int(k)] = True
+    z = np.array(trav.z, dtype=np.float64)
+    if z_from_dem:
+        z = _z_from_dem(project, pos, z, rows)
+    loc = traverse_locations(trav, (int(m_["point"]) for m_ in project.mosaics()))
+    # locations as row numbers of this export (the reference path may leave rows out)
+    where = np.full(n, -1, dtype=np.int64)
+    where[rows] = np.arange(m)
+    loc = where[loc]
+    loc = loc[loc >= 0]
+    ref_ll = None
+    if with_reference and ref is not None:
+        ok = np.isfinite(ref).all(axis=1)
+        rl, rb = frame.to_lonlat(ref[ok, 0], ref[ok, 1])
+        ref_ll = np.column_stack([np.asarray(rl, float).reshape(-1), np.asarray(rb, float)
+                                  .reshape(-1)])
+    places: tuple[dict[str, Any], ...] = ()
+    if with_places:
+        pl = project.places()
+        if pl:
+            px = np.array([p.x for p in pl], dtype=np.float64)
+            py = np.array([p.y for p in pl], dtype=np.float64)
+            plon, plat = frame.to_lonlat(px, py)
+            places = tuple(
+                {"name": p.name, "kind": p.kind, "x": p.x, "y": p.y,
+                 "lon": float(np.asarray(plon).reshape(-1)[j]),
+                 "lat": float(np.asarray(plat).reshape(-1)[j]), "props": jsonable(p.props)}
+                for j, p in enumerate(pl))
     name = project.get_meta("site_name") or project.root.resolve().name or "site"
+    which = "reported" if original else "reference" if reference else "corrected"
     return ExportData(
-        frame=frame, site_name=str(name), which="reported" if original else "corrected",
-        xy=pos, lon=np.asarray(lon, dtype=np.float64).reshape(n),
-        lat=np.asarray(lat, dtype=np.float64).reshape(n),
-        sol=trav.sol, site=trav.site, drive=trav.drive, pairs=trav.pairs, corrected=corrected,
-        locations=np.flatnonzero(trav.pairs >= LOCATION_MIN_PAIRS),
-        locations_only=locations_only,
+        frame=frame, site_name=str(name), which=which,
+        xy=pos, lon=np.asarray(lon, dtype=np.float64).reshape(m),
+        lat=np.asarray(lat, dtype=np.float64).reshape(m),
+        sol=trav.sol[rows], site=trav.site[rows], drive=trav.drive[rows],
+        pairs=trav.pairs[rows], corrected=corrected[rows],
+        locations=loc, locations_only=locations_only,
+        z=z[rows], props=None if trav.props is None else [trav.props[int(i)] for i in rows],
+        index=rows, reference=ref_ll, places=places,
     )
+
+
+def _z_from_dem(project: Project, xy: FloatArray, z: FloatArray, rows: np.ndarray) -> FloatArray:
+    """``z`` with its unknown (NaN) values at ``rows`` filled from the top-most DEM layer under
+    each point (:func:`rovermap.raster.query_layers`); still NaN where no DEM covers it."""
+    from ..raster import query_layers
+
+    out = z.copy()
+    for k, i in enumerate(rows.tolist()):
+        if np.isfinite(out[i]):
+            continue
+        elev = query_layers(project, float(xy[k, 0]), float(xy[k, 1])).get("elevation")
+        if elev is not None and elev.get("value") is not None:
+            out[i] = float(elev["value"])
+    return out
 
 
 def check_format(fmt: str) -> Format:
@@ -239,27 +353,23 @@ def _writer(fmt: str) -> Callable[[ExportData, Path], None]:
 
 
 def write_atomic(path: Path, write: Callable[[Path], None]) -> Path:
-    """Call ``write(tmp)`` on a temporary sibling of ``path``, then rename it to ``path``."""
+    """Call ``write(tmp)`` on a temporary sibling of ``path``, then rename it to ``path``
+    (:func:`rovermap.build.atomic_file`: fsync, rename, removed on any error)."""
     path = Path(path)
     if path.is_dir():
         raise InputError(f"{path}: is a folder; give a file name to export to")
     parent = path.parent
     if not parent.is_dir():
         raise InputNotFoundError(f"{path}: the folder {parent} does not exist")
-    # Keep the real extension last: some GDAL drivers check it.
-    tmp = parent / f".{path.stem}.{uuid.uuid4().hex[:8]}.tmp{path.suffix}"
     try:
-        write(tmp)
-        os.replace(tmp, path)
+        with atomic_file(path) as tmp:
+            write(tmp)
     except OSError as exc:
         if exc.errno == errno.ENOSPC:
             raise DiskSpaceError(f"{path}: not enough disk space; nothing was written") from exc
         if isinstance(exc, PermissionError):
             raise InputError(f"{path}: cannot write here ({exc.strerror})") from exc
         raise
-    finally:
-        if tmp.exists():
-            tmp.unlink()
     return path
 
 
@@ -268,10 +378,11 @@ def export_traverse(
     path: str | os.PathLike[str],
     fmt: str,
     *,
-    positions: Any = None,
+    positions: npt.ArrayLike | None = None,
     original: bool = False,
     anchors: Mapping[int, XY] | None = None,
     locations_only: bool = False,
+    **options: bool,
 ) -> Path:
     """Write the corrected (or, with ``original``, the reported) traverse to ``path``.
 
@@ -279,11 +390,12 @@ def export_traverse(
     in site metres, shape (n, 2) (default: the project's current corrections);
     ``anchors`` marks which locations are corrected (default: the project's current anchors;
     pass them with ``positions`` to skip recomputing).  ``locations_only`` leaves out
-    the line (and, in CSV, the non-location rows).  Returns ``path``.
+    the line (and, in CSV, the non-location rows).  ``options`` are :func:`collect`'s
+    ``reference``, ``with_reference``, ``with_places``, ``z_from_dem``.  Returns ``path``.
     """
     f = check_format(fmt)
     data = collect(project, positions=positions, anchors=anchors, original=original,
-                   locations_only=locations_only)
+                   locations_only=locations_only, **options)
     return write_export(data, path, f.name)
 
 
@@ -297,15 +409,16 @@ def export_bytes(
     project: Project,
     fmt: str,
     *,
-    positions: Any = None,
+    positions: npt.ArrayLike | None = None,
     original: bool = False,
     anchors: Mapping[int, XY] | None = None,
     locations_only: bool = False,
+    **options: bool,
 ) -> tuple[bytes, str, str]:
     """The export as ``(bytes, media_type, filename)`` for an HTTP download."""
     f = check_format(fmt)
     data = collect(project, positions=positions, anchors=anchors, original=original,
-                   locations_only=locations_only)
+                   locations_only=locations_only, **options)
     write = _writer(f.name)
     with tempfile.TemporaryDirectory(prefix="rovermap-export-") as d:
         out = Path(d) / f"export{f.ext}"

@@ -26,6 +26,8 @@ KML_NS = "http://www.opengis.net/kml/2.2"
 LINE_COLOUR = "fff0f0f0"  # aabbggrr: opaque, near white
 LOCATION_COLOUR = "ff00c8ff"  # amber
 CORRECTED_COLOUR = "ff50ff50"  # green
+REFERENCE_COLOUR = "ffffe500"  # cyan (aabbggrr), as the map's reference layer
+PLACE_COLOUR = "ffff80c0"  # violet
 ICON = "http://maps.google.com/mapfiles/kml/shapes/placemark_circle.png"
 
 
@@ -84,6 +86,20 @@ def build_kml(data: ExportData) -> ET.Element:
         _sub(ls, "coordinates", " ".join(_coord(a, b) for a, b in zip(data.lon, data.lat,
                                                                       strict=True)))
 
+    if data.reference is not None and len(data.reference) >= 2:
+        style = _sub(doc, "Style", id="reference")
+        line = _sub(style, "LineStyle")
+        _sub(line, "color", REFERENCE_COLOUR)
+        _sub(line, "width", "2")
+        ref = _sub(doc, "Folder")
+        _sub(ref, "name", "Reference path")
+        pm = _sub(ref, "Placemark")
+        _sub(pm, "name", "Reference path")
+        _sub(pm, "styleUrl", "#reference")
+        ls = _sub(pm, "LineString")
+        _sub(ls, "tessellate", "1")
+        _sub(ls, "coordinates", " ".join(_coord(a, b) for a, b in data.reference))
+
     folder = _sub(doc, "Folder")
     _sub(folder, "name", "Navcam locations")
     for i in data.locations:
@@ -92,13 +108,38 @@ def build_kml(data: ExportData) -> ET.Element:
         _sub(pm, "name", data.location_name(int(i)))
         _sub(pm, "styleUrl", "#location-corrected" if row["corrected"] else "#location")
         ed = _sub(pm, "ExtendedData")
-        for k in ("idx", "sol", "site", "drive", "pairs", "corrected", "x", "y"):
-            v = row[k]
-            d = _sub(ed, "Data", name=k)
-            _sub(d, "value", ("true" if v else "false") if isinstance(v, bool) else repr(v))
+        attrs = {k: row[k] for k in ("idx", "sol", "site", "drive", "pairs", "corrected", "x",
+                                     "y", "z")}
+        for k, v in {**attrs, **data.attributes(int(i))}.items():
+            d = _sub(ed, "Data", name=str(k))
+            _sub(d, "value", _text(v))
         pt = _sub(pm, "Point")
         _sub(pt, "coordinates", _coord(row["lon"], row["lat"]))
+
+    if data.places:
+        _point_style(doc, "place", PLACE_COLOUR)
+        pf = _sub(doc, "Folder")
+        _sub(pf, "name", "Places")
+        for p in data.places:
+            pm = _sub(pf, "Placemark")
+            _sub(pm, "name", str(p["name"]))
+            _sub(pm, "styleUrl", "#place")
+            ed = _sub(pm, "ExtendedData")
+            for k, v in {"kind": p["kind"], "x": p["x"], "y": p["y"], **p["props"]}.items():
+                d = _sub(ed, "Data", name=str(k))
+                _sub(d, "value", _text(v))
+            pt = _sub(pm, "Point")
+            _sub(pt, "coordinates", _coord(p["lon"], p["lat"]))
     return root
+
+
+def _text(v: object) -> str:
+    """An ExtendedData value: empty for unknown, true/false, repr for floats."""
+    if v is None:
+        return ""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    return repr(v) if isinstance(v, float) else str(v)
 
 
 def write_kml(data: ExportData, path: Path) -> None:

@@ -43,12 +43,18 @@ import re
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from tqdm import tqdm
 
 from ..errors import InputError, InputNotFoundError, NotFoundError, RovermapError
 from .products import build_location, is_done, location_position, mosaic_id, register
+
+if TYPE_CHECKING:
+    from distributed import Client, LocalCluster
+
+    from ..models import Traverse
+    from ..project import Project
 
 __all__ = [
     "BatchResult",
@@ -207,7 +213,7 @@ def _sidecar(p: Path) -> tuple[dict[str, Any], Path] | None:
 class _Lookup:
     """(site, drive) -> traverse row (the last row of that drive)."""
 
-    def __init__(self, trav: Any) -> None:
+    def __init__(self, trav: Traverse) -> None:
         self.n = len(trav)
         self.rows: dict[tuple[int, int], int] = {}
         for i, (s, d) in enumerate(zip(trav.site.tolist(), trav.drive.tolist(), strict=True)):
@@ -225,7 +231,7 @@ class _Lookup:
         return point
 
 
-def point_of(traverse: Any, location: tuple[int, int] | int) -> int:
+def point_of(traverse: Traverse, location: tuple[int, int] | int) -> int:
     """The traverse row of a location given as ``(site, drive)`` or as a row index."""
     lk = _Lookup(traverse)
     what = f"location {location}"
@@ -282,7 +288,7 @@ def locate(
 
 
 def plan_batch(
-    project: Any, paths: Sequence[str | Path], *, location: tuple[int, int] | int | None = None,
+    project: Project, paths: Sequence[str | Path], *, location: tuple[int, int] | int | None = None,
     point_by_name: bool = False,
 ) -> tuple[dict[int, list[Dataset]], list[tuple[str, str]]]:
     """Group the datasets under ``paths`` by location; unlocatable files go to the failures."""
@@ -303,7 +309,7 @@ def plan_batch(
     return groups, failed
 
 
-def _client(scheduler: str | None, workers: int) -> tuple[Any, Any]:
+def _client(scheduler: str | None, workers: int) -> tuple[Client, LocalCluster | None]:
     from distributed import Client, LocalCluster
 
     if scheduler:
@@ -313,8 +319,21 @@ def _client(scheduler: str | None, workers: int) -> tuple[Any, Any]:
     return Client(cluster), cluster
 
 
+def _built_from_others(root: Path, point: int, files: Sequence[Path]) -> bool:
+    """True when location ``point`` was built from other files than ``files`` (other paths;
+    the same files changed since are rebuilt without ``--force``)."""
+    from .products import product_dir
+
+    try:
+        prod = json.loads((product_dir(root, point) / "product.json").read_text())
+        built = sorted(str(i["path"]) for i in prod["inputs"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return False
+    return built != sorted(str(Path(f).resolve()) for f in files)
+
+
 def run_batch(
-    project: Any,
+    project: Project,
     paths: Sequence[str | Path],
     *,
     scheduler: str | None = None,
@@ -340,6 +359,10 @@ def run_batch(
             if point not in registered:
                 register(project, done)
             res.skipped.append(point)
+        elif not force and point in registered and _built_from_others(project.root, point,
+                                                                      paths_here):
+            res.failed.append((f"location {point}", f"location {point} already has a Navcam "
+                               "mosaic built from other files: give --force to rebuild it"))
         else:
             todo.append((point, groups[point]))
     if not todo:
@@ -370,7 +393,7 @@ def run_batch(
     return res
 
 
-def _collect(project: Any, res: BatchResult, point: int, files: list[str], get: Any) -> None:
+def _collect(project: Project, res: BatchResult, point: int, files: list[str], get: Any) -> None:
     try:
         prod = get()
         register(project, prod)
@@ -382,7 +405,7 @@ def _collect(project: Any, res: BatchResult, point: int, files: list[str], get: 
                            f"{type(exc).__name__}: {exc}"))
 
 
-def _run_dask(project: Any, res: BatchResult, jobs: list[tuple[int, list[str], dict[str, Any]]],
+def _run_dask(project: Project, res: BatchResult, jobs: list[tuple[int, list[str], dict[str, Any]]],
               scheduler: str | None, workers: int, bar: Any) -> None:
     from distributed import as_completed
 

@@ -6,12 +6,14 @@ For the traverse location ``P`` (its row index in the project's traverse) the pr
                                      nodata -32767, in the site CRS at the location's position
     DATA/navcam/<P>/overhead.tif     grey + alpha uint8 (RGBA for colour clouds), 1 cm, same CRS
     DATA/navcam/<P>/product.json     written last: the inputs, site/drive, position, figures
-    DATA/tiles/mosaic-<P>/           the overhead image's pyramid, kind "mosaic", extent relative
+    DATA/tiles/mosaic-<P>/<build>/   the overhead image's pyramid, kind "mosaic", extent relative
                                      to the location: [-15, -15, 15, 15]
 
-A location is *done* exactly when its ``product.json`` and ``tiles/mosaic-<P>/pyramid.json``
-exist and ``product.json`` names the same inputs (path, size, mtime); every file is written
-under a temporary name and renamed into place.
+A location is *done* exactly when its ``product.json`` and the ``pyramid.json`` of the build
+it names (``tiles/mosaic-<P>/<build>/``, :mod:`rovermap.layers`) exist and ``product.json``
+names the same inputs (path, size, mtime); every file is written under a temporary name and
+renamed into place (:mod:`rovermap.build`), and a rebuild makes a new build, so a rebuilt
+mosaic has new tile URLs.
 
 The GeoTIFFs are georeferenced in the site's projected CRS: the grid's north-west corner is
 at site metres ``(x0 - 15, y0 + 15)`` (``(x0, y0)`` the location's position when they were
@@ -24,11 +26,10 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
@@ -36,10 +37,16 @@ import rasterio
 from affine import Affine
 from rasterio.enums import ColorInterp
 
+from .. import corrections
 from ..body import SiteFrame
+from ..build import atomic_file, pause_at, settle, sweep
 from ..dem import dem_and_overhead, fill_gaps, hillshade
 from ..errors import InputError, NotFoundError, RovermapError
+from ..layers import LEGACY_BUILD, new_build_id, pyramid_dir
 from .readers import read_cloud
+
+if TYPE_CHECKING:
+    from ..project import Project
 
 __all__ = [
     "DEM_NODATA",
@@ -65,7 +72,7 @@ def mosaic_id(point: int) -> str:
     return f"mosaic-{int(point)}"
 
 
-def location_position(project: Any, point: int) -> tuple[float, float]:
+def location_position(project: Project, point: int) -> tuple[float, float]:
     """Where location ``point`` is on the map now: its corrected position, else the reported.
 
     Uses :func:`rovermap.corrections.current_positions` (the fabric-stretched path through the
@@ -76,38 +83,24 @@ def location_position(project: Any, point: int) -> tuple[float, float]:
         raise NotFoundError(f"{project.root}: the project has no traverse")
     if not 0 <= int(point) < len(trav):
         raise NotFoundError(f"no traverse location {point} (the traverse has {len(trav)})")
-    try:
-        from .. import corrections
-    except ImportError:  # pragma: no cover - the lead wires corrections in
-        corrections = None  # type: ignore[assignment]
-    if corrections is not None:
-        got = corrections.current_positions(project)
-        pos = np.asarray(got[0] if isinstance(got, tuple) else got, dtype=np.float64)
-        if pos.shape == trav.xy.shape and np.isfinite(pos[point]).all():
-            return float(pos[point, 0]), float(pos[point, 1])
+    pos = np.asarray(corrections.current_positions(project)[0], dtype=np.float64)
+    if pos.shape == trav.xy.shape and np.isfinite(pos[point]).all():
+        return float(pos[point, 0]), float(pos[point, 1])
     return float(trav.xy[point, 0]), float(trav.xy[point, 1])
 
 
 # -- GeoTIFF writers ----------------------------------------------------------------------------
-def _transform(site: SiteFrame, x0: float, y0: float, size_m: float, cell_m: float) -> Any:
+def _transform(site: SiteFrame, x0: float, y0: float, size_m: float, cell_m: float) -> Affine:
     e, n = site.to_projected(x0 - size_m / 2, y0 + size_m / 2)
     return Affine(cell_m, 0.0, float(e), 0.0, -cell_m, float(n))  # north-up, square cells
 
 
 def _atomic_tif(path: Path, profile: dict[str, Any], bands: npt.NDArray[Any],
                 colorinterp: Sequence[ColorInterp] | None = None) -> None:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{_tag()}.tmp")
-    try:
-        with rasterio.open(tmp, "w", **profile) as ds:
-            ds.write(bands)
-            if colorinterp is not None:
-                ds.colorinterp = colorinterp
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    with atomic_file(Path(path)) as tmp, rasterio.open(tmp, "w", **profile) as ds:
+        ds.write(bands)
+        if colorinterp is not None:
+            ds.colorinterp = colorinterp
 
 
 def _profile(site: SiteFrame, x0: float, y0: float, shape: tuple[int, int], cell_m: float,
@@ -179,12 +172,14 @@ def is_done(
 ) -> dict[str, Any] | None:
     """The product.json of a finished location built from exactly ``files``, else None."""
     pj = product_dir(root, point) / "product.json"
-    pyr = Path(root) / "tiles" / mosaic_id(point) / "pyramid.json"
-    if not (pj.exists() and pyr.exists()):
-        return None
     try:
         prod = json.loads(pj.read_text())
     except (OSError, ValueError):
+        return None
+    if not isinstance(prod, dict) or not isinstance(prod.get("info"), dict):
+        return None
+    build = str(prod["info"].get("build") or LEGACY_BUILD)
+    if not (pyramid_dir(Path(root) / "tiles", mosaic_id(point), build) / "pyramid.json").exists():
         return None
     if prod.get("inputs") != input_stamp(files):
         return None
@@ -194,60 +189,23 @@ def is_done(
     return dict(prod)
 
 
-def _tag() -> str:
-    return f"{os.getpid()}-{os.urandom(3).hex()}"
-
-
-def _clean_dead(folder: Path, prefix: str) -> None:
-    """Remove ``<prefix><pid>-...`` temporaries left in ``folder`` by processes now gone."""
-    if not folder.is_dir():
-        return
-    for entry in folder.iterdir():
-        if not entry.name.startswith(prefix):
-            continue
-        pid = entry.name[len(prefix):].split("-", 1)[0].split(".", 1)[0]
-        if not pid.isdigit() or int(pid) == os.getpid():
-            continue
-        try:
-            os.kill(int(pid), 0)
-            continue  # still running
-        except ProcessLookupError:
-            pass
-        except PermissionError:
-            continue
-        if entry.is_dir():
-            shutil.rmtree(entry, ignore_errors=True)
-        else:
-            entry.unlink(missing_ok=True)
-
-
 def _build_tiles(root: Path, point: int, overhead: Path, site: SiteFrame) -> dict[str, Any]:
-    """The overhead image's pyramid in ``tiles/mosaic-<point>/`` (kind mosaic, relative)."""
-    from ..pyramid import build_pyramid
+    """The overhead image's pyramid, one new build ``tiles/mosaic-<point>/<build>/`` (kind
+    mosaic, extent relative to the location), published with a pending marker that
+    :func:`register` settles (:mod:`rovermap.build`)."""
+    from ..pyramid import PyramidOptions, build_pyramid
 
-    final = Path(root) / "tiles" / mosaic_id(point)
-    for kind in ("build", "old"):
-        _clean_dead(final.parent, f".{final.name}.{kind}-")
-    build = final.with_name(f".{final.name}.build-{_tag()}")
-    try:
-        info = build_pyramid(overhead, build, fmt="webp", site=site, pixel_size=IMAGE_CELL_M,
-                             origin=(-SIZE_M / 2, SIZE_M / 2), progress=False)
-        info = dict(info, kind="mosaic", extent=[-SIZE_M / 2, -SIZE_M / 2, SIZE_M / 2, SIZE_M / 2],
-                    source=f"navcam/{int(point)}/overhead.tif")
-        tmp = build / ".pyramid.json.tmp"
-        tmp.write_text(json.dumps(info, indent=1))
-        os.replace(tmp, build / "pyramid.json")
-        old = None
-        if final.exists():
-            old = final.with_name(f".{final.name}.old-{_tag()}")
-            os.rename(final, old)
-        os.rename(build, final)
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
-    except BaseException:
-        shutil.rmtree(build, ignore_errors=True)
-        raise
-    return info
+    build = new_build_id()
+    lid = mosaic_id(point)
+    dest = pyramid_dir(Path(root) / "tiles", lid, build)
+    pending = {"type": "mosaic", "point": int(point), "layer_id": lid,
+               "dem_path": f"navcam/{int(point)}/dem.tif",
+               "product": f"navcam/{int(point)}/product.json"}
+    return build_pyramid(overhead, dest, PyramidOptions(
+        fmt="webp", site=site, pixel_size=IMAGE_CELL_M, origin=(-SIZE_M / 2, SIZE_M / 2),
+        progress=False, build=build, pending=pending,
+        overrides={"kind": "mosaic", "extent": [-SIZE_M / 2, -SIZE_M / 2, SIZE_M / 2, SIZE_M / 2],
+                   "source": f"navcam/{int(point)}/overhead.tif"}))
 
 
 def build_location(
@@ -293,8 +251,7 @@ def build_location(
                          f"the rover (are the points rover-relative metres?)")
     out = product_dir(root, point)
     out.mkdir(parents=True, exist_ok=True)
-    for name in ("dem.tif", "overhead.tif", "hillshade.tif"):
-        _clean_dead(out, f".{name}.")
+    sweep(out)
     (out / "product.json").unlink(missing_ok=True)  # not done until rewritten
     x0, y0 = position
     write_dem_tif(out / "dem.tif", dem, sf, x0, y0)
@@ -316,14 +273,14 @@ def build_location(
                     "write": round(t3 - t2, 3)},
         "info": info,
     }
-    tmp = out / ".product.json.tmp"
-    tmp.write_text(json.dumps(prod, indent=1))
-    os.replace(tmp, out / "product.json")
+    with atomic_file(out / "product.json") as tmp:
+        tmp.write_text(json.dumps(prod, indent=1))
     return prod
 
 
-def register(project: Any, prod: dict[str, Any]) -> None:
-    """Record a built location in the project (``mosaics`` table), from its product.json."""
+def register(project: Project, prod: dict[str, Any]) -> None:
+    """Record a built location in the project (``mosaics`` table), from its product.json,
+    then settle its build (marker and the mosaic's older builds removed)."""
     try:
         project.add_mosaic(int(prod["point"]), prod["layer_id"], prod["dem"], prod["info"])
     except RovermapError:
@@ -331,3 +288,6 @@ def register(project: Any, prod: dict[str, Any]) -> None:
     except Exception as exc:  # sqlite3 errors: name the location
         raise InputError(f"location {prod.get('point')}: cannot register its mosaic: {exc}") \
             from exc
+    pause_at("registered")
+    build = str(prod["info"].get("build") or LEGACY_BUILD)
+    settle(Path(project.tiles_dir) / str(prod["layer_id"]), build)

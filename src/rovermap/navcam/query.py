@@ -5,19 +5,28 @@ A location's DEM grid is relative to the location (north-west corner at (-15, +1
 position: the point (x, y) falls in column ``floor((x - px + 15) / cell)`` and row
 ``floor((15 - (y - py)) / cell)`` of the DEM of the location drawn at (px, py).  Where several
 DEMs cover the point, the one drawn on top (highest draw order) with data there answers.
+
+A correction may carry a heading (issue 13): the location's DEM is then drawn rotated about the
+location by ``phi`` degrees clockwise (:func:`rovermap.localize.run.mosaic_rotations`), so the
+map offset ``q = (dx, dy)`` reads the DEM at ``R(-phi) q``, ``R(phi) (x, y) = (x cos phi +
+y sin phi, -x sin phi + y cos phi)`` (:func:`unrotate`).
 """
 
 from __future__ import annotations
 
 import math
+import sqlite3
 from collections import OrderedDict
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import rasterio
 
 from .products import DEM_CELL_M, DEM_NODATA, SIZE_M
+
+if TYPE_CHECKING:
+    from ..project import Project
 
 _CACHE: OrderedDict[str, np.ndarray] = OrderedDict()
 _CACHE_SIZE = 8
@@ -58,20 +67,54 @@ def cell_of(dx: float, dy: float, shape: tuple[int, int],
     return None
 
 
-def query_height(project: Any, positions: np.ndarray, x: float, y: float,
-                 z: np.ndarray | None = None) -> dict[str, Any] | None:
+def unrotate(dx: float, dy: float, phi_deg: float) -> tuple[float, float]:
+    """The DEM offset ``R(-phi) q`` shown at map offset ``q = (dx, dy)`` of a location whose
+    mosaic is drawn rotated ``phi_deg`` clockwise.
+
+    Examples
+    --------
+    >>> [round(v, 6) for v in unrotate(1.0, 0.0, 90.0)]   # east on the map was north
+    [0.0, 1.0]
+    """
+    a = math.radians(phi_deg)
+    c, s = math.cos(a), math.sin(a)
+    return dx * c - dy * s, dx * s + dy * c
+
+
+def _rotations(project: Project) -> dict[int, float]:
+    try:
+        from ..localize.run import mosaic_rotations
+    except ImportError:  # pragma: no cover
+        return {}
+    try:
+        return mosaic_rotations(project)
+    except sqlite3.Error:  # a database without headings: nothing is rotated
+        return {}
+
+
+def query_height(project: Project, positions: np.ndarray, x: float, y: float,
+                 z: np.ndarray | None = None,
+                 rotations: dict[int, float] | None = None) -> dict[str, Any] | None:
     """``{point, height, elevation}`` of the top-most Navcam DEM with data at (x, y), or None.
 
     ``height`` is metres above the rover's origin; ``elevation`` adds the location's
     reported z when the traverse has one (``z``: the traverse's z column; read from the
-    project when not given).
+    project when not given).  ``rotations``: degrees clockwise per location whose correction
+    carries a heading (read from the project when not given).
     """
     trav_z = z
+    rot = rotations
     for m in sorted(project.mosaics(), key=lambda m: -m["draw_order"]):
         p = int(m["point"])
         if p >= len(positions):
             continue
         dx, dy = x - positions[p, 0], y - positions[p, 1]
+        if math.hypot(dx, dy) > SIZE_M / 2 * math.sqrt(2):
+            continue
+        if rot is None:
+            rot = _rotations(project)
+        if rot.get(p):
+            dx, dy = unrotate(dx, dy, rot[p])
         if abs(dx) > SIZE_M / 2 or abs(dy) > SIZE_M / 2:
             continue
         path = Path(m["dem_path"])

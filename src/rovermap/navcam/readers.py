@@ -113,11 +113,11 @@ def read_cloud(
     raise InputError(f"{p}: unknown point-cloud format (expected one of {CLOUD_SUFFIXES})")
 
 
-def _finish(path: Path, pts: Any, inten: Any) -> PointCloud:
-    pts = np.asarray(pts, dtype=np.float64)
+def _finish(path: Path, points: npt.ArrayLike, intensity: npt.ArrayLike) -> PointCloud:
+    pts = np.asarray(points, dtype=np.float64)
     if pts.ndim != 2 or pts.shape[1] != 3:
         raise InputError(f"{path}: points must be (n, 3), got shape {pts.shape}")
-    inten = np.asarray(inten)
+    inten = np.asarray(intensity)
     if inten.shape != (pts.shape[0],):
         raise InputError(
             f"{path}: intensity must have one value per point ({pts.shape[0]}), "
@@ -460,4 +460,5 @@ def _camera_intensity(path: Path, shape: tuple[int, ...]) -> npt.NDArray[Any]:
     hi = float(np.percentile(f[good], 99.9)) if good.any() else 0.0
     if hi <= 0:
         return np.zeros(f.shape, dtype=np.float32)
-    return np.clip(np.nan_to_num(f / np.float32(hi)), 0, 1).astype(np.float32)
+    scaled: npt.NDArray[np.float32] = f / np.float32(hi)
+    return np.clip(np.nan_to_num(scaled), 0, 1).astype(np.float32)

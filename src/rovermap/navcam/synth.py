@@ -19,6 +19,18 @@ the baseline, ``sigma_d`` the disparity error in pixels).  There is no data unde
 mast blocks the view; ranges beyond ``max_range`` are dropped, and ``n_outliers`` points are
 thrown upward as spikes (paper section III.A's outliers).
 
+Terrain grids (``sample=``, vectorised for costly terrains such as the demo's procedural
+one).  Marching evaluates the terrain at every sample of every column of every pointing (about
+4 M points for a 512 px panorama) and the albedo at every hit (2 M more).  With ``sample``, a
+function giving height and albedo together, the terrain is instead evaluated once on three
+square grids around the rover, finer near it where the pixels are dense and the range error
+small (:data:`RINGS`: 1 cm out to 2.5 m, 2 cm to 6 m, 4 cm to 12 m, 8 cm beyond), each
+clipped to the bounding box of the panorama's sector, and every march sample and hit reads
+them by bilinear interpolation: about 1.2 M evaluations for a full panorama, fewer for a
+partial one.  The interpolation error (a fraction of the grid cell in height) is below the
+stereo range error at the same range (``sigma_r`` is 1 cm at 2 m, 6 cm at 5 m, 35 cm at 12 m
+for a 512 px frame).
+
 Coordinates: ``height`` and ``albedo`` take site metres (x east, y north); the returned points
 are ``x east, y north, z up`` relative to the rover origin, which is on the ground at
 ``position`` (``z = 0`` is ``height(position)``).
@@ -39,6 +51,11 @@ from ..errors import InputError
 __all__ = ["hemisphere_rocks", "synthesize_cloud"]
 
 Field = Callable[[npt.NDArray[np.float64], npt.NDArray[np.float64]], Any]
+
+Sampler = Callable[[npt.NDArray[np.float64], npt.NDArray[np.float64]], tuple[Any, Any]]
+
+RINGS = ((2.5, 0.01), (6.0, 0.02), (12.0, 0.04), (float("inf"), 0.08))
+"""(outer horizontal distance m, grid cell m) of the terrain grids used with ``sample=``."""
 
 FOV_DEG = 45.0
 DECK = (-0.9, 0.7, -0.7, 0.7, 0.75)  # along (back, front), across (left, right), height (m)
@@ -69,6 +86,7 @@ def synthesize_cloud(
     tilt_deg: float = -27.5,
     disparity_sigma: float = 0.3,
     workers: int = 1,
+    sample: Sampler | None = None,
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float32]]:
     """A Navcam-like stereo point cloud around a rover at ``position`` (site metres).
 
@@ -77,7 +95,8 @@ def synthesize_cloud(
     intensity)``: ``(n, 3)`` rover-relative ENU metres and ``(n,)`` float32 albedo in [0, 1]
     (with 1 % noise).  Deterministic for a given ``seed`` (whatever ``workers``, the number
     of threads the pointings are spread over; the default 1 suits a batch that already runs
-    one process per core).
+    one process per core).  ``sample(x, y) -> (height, albedo)``, when given, is evaluated
+    on terrain grids (module docstring) instead of ``height``/``albedo`` at every ray sample.
 
     Examples
     --------
@@ -115,6 +134,11 @@ def synthesize_cloud(
     tan_el = np.tan(el)
     down_deck = _deck_tangent(camera_height)
     seeds = np.random.SeedSequence(seed).spawn(len(centres) + 1)
+    grids: _TerrainGrids | None = None
+    if sample is not None:
+        grids = _TerrainGrids(sample, (px, py), s, np.radians(heading_deg + _all_azimuths(
+            centres, size_px, a0, span)), max_range)
+        height, albedo = grids.height, grids.albedo
 
     def pointing(c: float, ss: np.random.SeedSequence) -> tuple[Any, Any] | None:
         rng = np.random.default_rng(ss)
@@ -126,7 +150,10 @@ def synthesize_cloud(
         sa, ca = np.sin(az), np.cos(az)
         xs = px + s[None, :] * sa[:, None]
         ys = py + s[None, :] * ca[:, None]
-        hs = np.asarray(height(xs, ys), dtype=np.float64).reshape(xs.shape).ravel()
+        if grids is not None:
+            hs = grids.march_heights(xs, ys, s).ravel()
+        else:
+            hs = np.asarray(height(xs, ys), dtype=np.float64).reshape(xs.shape).ravel()
         t = np.clip((hs.reshape(xs.shape) - cz) / s[None, :], -1e3, 1e3)
         cm = np.maximum.accumulate(t, axis=1)
         ncol, ns = cm.shape
@@ -189,6 +216,95 @@ def synthesize_cloud(
     return pts, inten
 
 
+def _all_azimuths(centres: npt.ArrayLike, size_px: int, a0: float,
+                  span: float) -> npt.NDArray[np.float64]:
+    """Every column's azimuth (degrees from the heading) of every pointing."""
+    cols = (np.arange(size_px) + 0.5 - size_px / 2) / size_px * FOV_DEG
+    rel = (np.asarray(centres)[:, None] + cols[None, :]).ravel()
+    return rel[(rel >= a0) & (rel <= a0 + span)]
+
+
+class _TerrainGrids:
+    """Height and albedo of a terrain on :data:`RINGS` grids around a rover, bilinear.
+
+    Each ring's grid covers the bounding box of the march samples in that ring (all columns'
+    azimuths ``az``, radians from north, at the ring's distances) plus two cells; a point is
+    read from the grid of the ring its distance from the rover falls in.
+    """
+
+    def __init__(self, sample: Sampler, position: tuple[float, float],
+                 s: npt.NDArray[np.float64], az: npt.NDArray[np.float64],
+                 max_range: float) -> None:
+        self.px, self.py = position
+        self.outer = np.array([min(r, max_range + 1.0) for r, _ in RINGS])
+        self.grids: list[tuple[float, float, float, Any, Any]] = []
+        sa, ca = np.sin(az), np.cos(az)
+        inner = 0.0
+        for (_, cell), outer in zip(RINGS, self.outer, strict=True):
+            d = np.array([inner, *s[(s > inner) & (s <= outer)], outer])
+            xs, ys = np.outer(sa, d), np.outer(ca, d)
+            pad = 2 * cell
+            x0, x1 = xs.min() - pad, xs.max() + pad
+            y0, y1 = ys.min() - pad, ys.max() + pad
+            nx, ny = int(np.ceil((x1 - x0) / cell)) + 1, int(np.ceil((y1 - y0) / cell)) + 1
+            gx = self.px + x0 + np.arange(nx) * cell
+            gy = self.py + y1 - np.arange(ny) * cell
+            h, a = sample(*np.meshgrid(gx, gy))
+            self.grids.append((self.px + x0, self.py + y1, cell,
+                               np.asarray(h, dtype=np.float64).reshape(ny, nx),
+                               np.asarray(a, dtype=np.float64).reshape(ny, nx)))
+            inner = outer
+
+    def _read(self, x: npt.ArrayLike, y: npt.ArrayLike, which: int) -> npt.NDArray[np.float64]:
+        xa, ya = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
+        xf, yf = xa.ravel(), ya.ravel()
+        ring = np.searchsorted(self.outer, np.hypot(xf - self.px, yf - self.py), side="left")
+        ring = np.minimum(ring, len(self.grids) - 1)
+        out = np.empty(xf.size)
+        for j in range(len(self.grids)):
+            m = ring == j
+            if m.any():
+                out[m] = self.read_ring(j, xf[m], yf[m], which)
+        return out.reshape(xa.shape)
+
+    def read_ring(self, j: int, x: npt.NDArray[np.float64], y: npt.NDArray[np.float64],
+                  which: int) -> npt.NDArray[np.float64]:
+        """Bilinear values (0: height, 1: albedo) of ring ``j``'s grid at site points."""
+        gx0, gy1, cell, hg, ag = self.grids[j]
+        g = hg if which == 0 else ag
+        ny, nx = g.shape
+        c = np.clip((x - gx0) * (1.0 / cell), 0, nx - 1.000001)
+        r = np.clip((gy1 - y) * (1.0 / cell), 0, ny - 1.000001)
+        c0, r0 = c.astype(np.int64), r.astype(np.int64)
+        fc, fr = c - c0, r - r0
+        flat = g.ravel()
+        i = r0 * nx + c0
+        a00, a01 = flat.take(i), flat.take(i + 1)
+        a10, a11 = flat.take(i + nx), flat.take(i + nx + 1)
+        top = a00 + (a01 - a00) * fc
+        return np.asarray(top + (a10 + (a11 - a10) * fc - top) * fr, dtype=np.float64)
+
+    def march_heights(self, xs: npt.NDArray[np.float64], ys: npt.NDArray[np.float64],
+                      s: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+        """Heights at the march samples ``(ncol, ns)`` at distances ``s`` (sorted): each run
+        of distances from its ring's grid, no per-point ring lookup."""
+        out = np.empty(xs.shape)
+        lo = 0
+        for j, outer in enumerate(self.outer):
+            hi = int(np.searchsorted(s, outer, side="right"))
+            if hi > lo:
+                out[:, lo:hi] = self.read_ring(j, xs[:, lo:hi].ravel(), ys[:, lo:hi].ravel(),
+                                               0).reshape(xs.shape[0], hi - lo)
+            lo = hi
+        return out
+
+    def height(self, x: npt.ArrayLike, y: npt.ArrayLike) -> npt.NDArray[np.float64]:
+        return self._read(x, y, 0)
+
+    def albedo(self, x: npt.ArrayLike, y: npt.ArrayLike) -> npt.NDArray[np.float64]:
+        return self._read(x, y, 1)
+
+
 def _deck_tangent(camera_height: float) -> Callable[[npt.NDArray[np.float64]], Any]:
     """``tan(elevation)`` below which a ray at a given azimuth (from the heading) hits the deck.
 
@@ -246,11 +362,11 @@ def hemisphere_rocks(
             bump[idx] = np.maximum(bump[idx], np.sqrt(np.maximum(rr * rr - d2, 0.0)))
         return bump.reshape(np.shape(x))
 
-    def height(x: Any, y: Any) -> npt.NDArray[np.float64]:
+    def height(x: npt.ArrayLike, y: npt.ArrayLike) -> npt.NDArray[np.float64]:
         x, y = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
-        return sx * x + sy * y + _rock(x, y)
+        return np.asarray(sx * x + sy * y + _rock(x, y), dtype=np.float64)
 
-    def albedo(x: Any, y: Any) -> npt.NDArray[np.float64]:
+    def albedo(x: npt.ArrayLike, y: npt.ArrayLike) -> npt.NDArray[np.float64]:
         x, y = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
         return np.where(_rock(x, y) > 0, 0.8, 0.35)
 

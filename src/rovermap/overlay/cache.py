@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 from PIL import Image
 
+from ..build import atomic_file
 from ..errors import InputError, InputNotFoundError
 from .cull import BoolArray, binarize
 from .index import Bounds, MapGrid, PlacedMosaic, check_info, intersects, level_tiles
@@ -140,18 +141,17 @@ def build_masks(pyramid_dir: str | os.PathLike[str], factor: int = 1) -> Path:
                         sure.append(np.packbits(s.ravel()))
     nbytes = -(-(ts // factor) ** 2 // 8)
     out = d / MASKS_NAME
-    tmp = d / f".{MASKS_NAME}.{os.getpid()}.tmp.npz"
-    np.savez_compressed(
-        tmp,
-        tiles=np.array(tiles, dtype=np.int32).reshape(-1, 3),
-        nonempty=np.array(nonempty, dtype=bool),
-        may=np.array(may, dtype=np.uint8).reshape(-1, nbytes),
-        sure=np.array(sure, dtype=np.uint8).reshape(-1, nbytes),
-        sure_row=np.array(sure_row, dtype=np.int32),
-        factor=np.int32(factor), tile_size=np.int32(ts), format=np.int32(MASKS_FORMAT),
-        pyramid=np.array(text),
-    )
-    os.replace(tmp, out)
+    with atomic_file(out) as tmp:  # keeps the .npz suffix, so numpy adds none
+        np.savez_compressed(
+            tmp,
+            tiles=np.array(tiles, dtype=np.int32).reshape(-1, 3),
+            nonempty=np.array(nonempty, dtype=bool),
+            may=np.array(may, dtype=np.uint8).reshape(-1, nbytes),
+            sure=np.array(sure, dtype=np.uint8).reshape(-1, nbytes),
+            sure_row=np.array(sure_row, dtype=np.int32),
+            factor=np.int32(factor), tile_size=np.int32(ts), format=np.int32(MASKS_FORMAT),
+            pyramid=np.array(text),
+        )
     return out
 
 

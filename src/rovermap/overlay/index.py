@@ -74,7 +74,7 @@ class MapGrid:
     tile_size: int = 256
 
     def resolution(self, z: int) -> float:
-        return self.res0 / 2**z
+        return self.res0 / 2.0**z
 
     def tile_span(self, z: int) -> float:
         return self.tile_size * self.resolution(z)
@@ -104,7 +104,8 @@ class MapGrid:
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> MapGrid:
-        return cls(tuple(d["origin"]), float(d["res0"]), int(d["tile_size"]))  # type: ignore[arg-type]
+        x0, y0 = d["origin"]
+        return cls((float(x0), float(y0)), float(d["res0"]), int(d["tile_size"]))
 
 
 @dataclass(frozen=True)
@@ -129,7 +130,7 @@ class PlacedMosaic:
         return placed_bounds(self.info, self.position)
 
     def level_resolution(self, mz: int) -> float:
-        return float(self.info["resolution"]) * 2 ** (self.max_zoom - mz)
+        return float(self.info["resolution"]) * 2.0 ** (self.max_zoom - mz)
 
     def tile_bounds(self, mz: int, mx: int, my: int) -> Bounds:
         return mosaic_tile_bounds(self.info, self.position, mz, mx, my)

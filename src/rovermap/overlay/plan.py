@@ -13,16 +13,18 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import threading
+import weakref
+from collections import OrderedDict
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
 from ..errors import InputError
+from ..layers import Layer
 from .cache import MaskStore, OverlayCache
 from .cull import BoolArray, CoverageCuller, placement_for
 from .index import (
@@ -33,6 +35,9 @@ from .index import (
     ZChoice,
     candidate_tiles,
 )
+
+if TYPE_CHECKING:
+    from ..project import Project
 
 PlanEntry = tuple[int, int, int, int]
 """A mosaic tile to draw: (point, mz, mx, my)."""
@@ -229,7 +234,7 @@ class Overlay:
         plans[(z, x, y)] = (sig, plan)
         return plan, False
 
-    def sync(self, project: Any, positions: PositionsLike | None) -> None:
+    def sync(self, project: Project, positions: PositionsLike | None) -> None:
         """Bring the state in line with ``project.mosaics()`` placed at ``positions``
         (point -> (x, y), or an (n, 2) array indexed by point; default: the reported
         traverse positions)."""
@@ -247,57 +252,116 @@ class Overlay:
                 return
             placed = [
                 PlacedMosaic(p, str(r["layer_id"]), r["info"], int(r["draw_order"]), pos,
-                             Path(project.tiles_dir) / str(r["layer_id"]))
+                             _layer(r).folder(Path(project.tiles_dir)))
                 for p, r, pos in zip(points, self._rows, map(_position, key[1]), strict=True)
                 if pos is not None]
             self.update(placed)
             self._key = key
 
 
-_SERVICES: dict[tuple[str, str], Overlay] = {}
-_SERVICES_LOCK = threading.Lock()
+def _layer(row: Mapping[str, Any]) -> Layer:
+    """The layer model of a ``mosaics`` row (its build gives the folder and the URLs)."""
+    return Layer.from_row({"id": row["layer_id"], "kind": "mosaic", "info": row["info"]})
 
 
-def overlay_service(project: Any, **settings: Any) -> Overlay:
-    """The :class:`Overlay` of a project (one per tiles folder and settings, kept for the
-    process so that masks and plans stay cached across requests)."""
-    key = (os.path.abspath(project.tiles_dir), json.dumps(settings, sort_keys=True, default=str))
-    with _SERVICES_LOCK:
-        ov = _SERVICES.get(key)
-        if ov is None:
-            ov = _SERVICES[key] = Overlay(Path(project.tiles_dir), **settings)
-        return ov
+SERVICES_PER_PROJECT = 4
+"""Overlays kept per project for distinct ``settings`` (least recently used dropped)."""
 
 
-def overlay_plan(project: Any, z: int, x: int, y: int,
+class OverlayServices:
+    """The :class:`Overlay` of each open project, for callers that do not own one.
+
+    A server owns its project's overlay (:class:`rovermap.server.app.SiteState` passes it to
+    :func:`overlay_plan` as ``service``).  Library callers (tests, benchmarks) get one from
+    here: held only as long as the project object lives (a closed and dropped project frees
+    its masks and plans) and at most :data:`SERVICES_PER_PROJECT` per project, one per
+    ``settings``, least recently used dropped.
+
+    Examples
+    --------
+    >>> class P:
+    ...     tiles_dir = "/nonexistent/tiles"
+    >>> reg, p = OverlayServices(capacity=1), P()
+    >>> a = reg.get(p)
+    >>> reg.get(p) is a, len(reg)
+    (True, 1)
+    >>> b = reg.get(p, erosion=5); reg.get(p) is a, len(reg)   # a dropped for b
+    (False, 1)
+    >>> del p, a, b; import gc; _ = gc.collect(); len(reg)
+    0
+    """
+
+    def __init__(self, capacity: int = SERVICES_PER_PROJECT) -> None:
+        self.capacity = capacity
+        self._by_project: weakref.WeakKeyDictionary[Project, OrderedDict[str, Overlay]] = \
+            weakref.WeakKeyDictionary()
+        self._lock = threading.Lock()
+
+    def get(self, project: Project, **settings: Any) -> Overlay:
+        """The overlay of ``project`` with ``settings`` (made on first use)."""
+        key = json.dumps(settings, sort_keys=True, default=str)
+        with self._lock:
+            kept = self._by_project.get(project)
+            if kept is None:
+                kept = self._by_project[project] = OrderedDict()
+            ov = kept.get(key)
+            if ov is None:
+                ov = kept[key] = Overlay(Path(project.tiles_dir), **settings)
+                while len(kept) > self.capacity:
+                    kept.popitem(last=False)
+            kept.move_to_end(key)
+            return ov
+
+    def __len__(self) -> int:
+        """Overlays kept, over every live project."""
+        with self._lock:
+            return sum(len(v) for v in self._by_project.values())
+
+
+_SERVICES = OverlayServices()
+
+
+def overlay_service(project: Project, **settings: Any) -> Overlay:
+    """The :class:`Overlay` of a project for callers that do not own one (kept while the
+    project object lives, :class:`OverlayServices`), so that masks and plans stay cached
+    across calls."""
+    return _SERVICES.get(project, **settings)
+
+
+def overlay_plan(project: Project, z: int, x: int, y: int,
                  positions: PositionsLike | None = None, *, without: int | None = None,
-                 **settings: Any) -> dict[str, Any]:
+                 service: Overlay | None = None, **settings: Any) -> dict[str, Any]:
     """``GET /api/overlay?z=&x=&y=``: the mosaic tiles to draw in map tile ``(z, x, y)`` of the
     overlay grid, bottom first.
 
     ``positions``: the locations' current corrected positions (point -> (x, y), or an (n, 2)
     array indexed by point); default the reported traverse.  ``without``: as if location
     ``without`` had no mosaic (:meth:`Overlay.plan`).  ``settings`` go to
-    :class:`Overlay` (``grid``, ``erosion``, ``z_choice``, ``mask_factor``).
+    :class:`Overlay` (``grid``, ``erosion``, ``z_choice``, ``mask_factor``).  ``service``: the
+    caller's own :class:`Overlay` of this project (a server's, made with its settings; then
+    ``settings`` must be empty); default :func:`overlay_service`.
 
     Returns ``{z, x, y, bounds, resolution, grid, version, cached, tiles: [{point, layer, z,
-    x, y, url}]}`` where ``url`` follows the mosaic's pyramid ``path`` under ``/tiles/<layer>/``.
+    x, y, url}]}`` where ``url`` is the mosaic tile's URL in its current build
+    (:func:`rovermap.layers.tile_url`).
     """
     if z < 0 or z > 40:
         raise InputError(f"overlay zoom {z} out of range 0..40")
-    ov = overlay_service(project, **settings)
+    if service is not None and settings:
+        raise TypeError("overlay_plan: pass settings to the Overlay given as service")
+    ov = service if service is not None else overlay_service(project, **settings)
     ov.sync(project, positions)
     plan, cached = ov.plan(int(z), int(x), int(y), without=without)
     tiles = []
     for point, mz, mx, my in plan:
         m = ov.index.by_point[point]
-        path = str(m.info.get("path", "{z}/{x}/{y}." + str(m.info.get("ext", "webp"))))
+        template = _layer({"layer_id": m.layer_id, "info": m.info}).tile_url
         tiles.append({"point": point, "layer": m.layer_id, "z": mz, "x": mx, "y": my,
-                      "url": f"/tiles/{m.layer_id}/" + path.format(z=mz, x=mx, y=my)})
+                      "url": template.format(z=mz, x=mx, y=my)})
     return {"z": z, "x": x, "y": y, "bounds": list(ov.grid.tile_bounds(z, x, y)),
             "resolution": ov.grid.resolution(z), "grid": ov.grid.to_dict(),
             "version": ov.version, "cached": cached, "without": without, "tiles": tiles}
 
 
-__all__ = ["DEFAULT_GRID", "Overlay", "PlanEntry", "PlanStats", "overlay_plan",
-           "overlay_service", "plan_tile"]
+__all__ = ["DEFAULT_GRID", "SERVICES_PER_PROJECT", "Overlay", "OverlayServices", "PlanEntry",
+           "PlanStats", "overlay_plan", "overlay_service", "plan_tile"]

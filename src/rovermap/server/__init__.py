@@ -16,14 +16,27 @@ def app_factory() -> object:
 
 
 def serve(data: Path, host: str = "127.0.0.1", port: int = 8000, *, workers: int = 1,
-          log_level: str = "warning") -> None:
-    """Serve the project folder ``data`` until interrupted."""
+          log_level: str = "warning", allowed_hosts: tuple[str, ...] = ()) -> None:
+    """Serve the project folder ``data`` until interrupted.
+
+    Refuses (:class:`~.auth.ExposureError`) to listen beyond loopback when the project has no
+    accounts; ``allowed_hosts`` are Host names accepted besides the bind address and localhost.
+    """
     import uvicorn
 
-    settings = Settings.from_env(data, host=host, port=port)
+    from ..project import Project
+    from .auth import check_exposure
+
+    project = Project(data, create=False)
+    check_exposure(host, project)
+    project.close()
+    settings = Settings.from_env(data, host=host, port=port,
+                                 allowed_hosts=tuple(allowed_hosts) or None)
     print(f"rovermap: serving {data} on http://{host}:{port}/", flush=True)
     if workers > 1:
         os.environ["ROVERMAP_DATA"] = str(Path(data).resolve())
+        os.environ["ROVERMAP_HOST"] = host
+        os.environ["ROVERMAP_ALLOWED_HOSTS"] = ",".join(settings.allowed_hosts)
         uvicorn.run("rovermap.server:app_factory", factory=True, host=host, port=port,
                     workers=workers, log_level=log_level, access_log=False)
         return

@@ -12,23 +12,34 @@ import json
 import math
 import threading
 from collections.abc import AsyncIterator
-from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from starlette.applications import Starlette
+from starlette.exceptions import HTTPException
 from starlette.requests import Request
-from starlette.responses import FileResponse, JSONResponse, Response, StreamingResponse
-from starlette.routing import Mount, Route
-from starlette.staticfiles import StaticFiles
+from starlette.responses import JSONResponse, Response, StreamingResponse
+from starlette.routing import Route
 
 from .. import corrections
 from ..errors import InputError, NotFoundError, RovermapError
+from ..layers import Layer
+from ..localize.run import mosaic_rotations
 from ..navcam.query import query_height
 from ..project import Project
-from .errors import PayloadTooLargeError, rovermap_error
+from ..traverse.locations import locations as traverse_locations
+from . import auth, schema
+from .errors import PayloadTooLargeError, http_error, rovermap_error, server_error
+from .frontend import frontend_routes, warn_if_missing
+from .profile import routes as profile_routes
+from .proposals import routes as proposal_routes
 from .settings import Settings
+from .tilejson import routes as tilejson_routes
 from .tiles import TileMiddleware, TileStore
+from .wmts import routes as wmts_routes
+
+if TYPE_CHECKING:
+    from ..overlay.plan import Overlay
 
 
 class SiteState:
@@ -39,15 +50,38 @@ class SiteState:
         self._lock = threading.Lock()
         self._cache_key: tuple[int, int] | None = None
         self._cache: tuple[np.ndarray, dict[int, tuple[float, float]], Any] | None = None
-        self.listeners: set[asyncio.Queue[str]] = set()
+        self.listeners: set[asyncio.Queue[Any]] = set()
+        self._overlay: Overlay | None = None
+
+    def overlay(self) -> Overlay:
+        """This project's mosaic overlay (masks and cached plans, :mod:`rovermap.overlay.plan`),
+        made on first use and owned by this state: it goes with the app."""
+        from ..overlay.plan import Overlay
+
+        with self._lock:
+            if self._overlay is None:
+                self._overlay = Overlay(self.project.tiles_dir)
+            return self._overlay
 
     def versions(self) -> dict[str, int]:
-        p = self.project
-        return {
-            "version": corrections.version(p),
-            "traverse_version": int(p.get_meta("traverse_version", 0)),
-            "mosaics_version": int(p.get_meta("mosaics_version", 0)),
-        }
+        """``version`` (of the corrections log), ``traverse_version``, ``mosaics_version``,
+        ``layers_version``, ``proposals_version``: :meth:`Project.versions`."""
+        return self.project.versions()
+
+    def rotations(self) -> dict[str, float]:
+        """Per location whose effective correction carries a heading, the rotation (degrees
+        clockwise) its mosaic and DEM are drawn with (:func:`rovermap.localize.run.
+        mosaic_rotations`), as JSON keys; recomputed only when the corrections or the
+        traverse change."""
+        v = self.versions()
+        key = (v["version"], v["traverse_version"])
+        cached: tuple[tuple[int, int], dict[str, float]] | None = getattr(
+            self, "_rotations", None)
+        if cached is not None and cached[0] == key:
+            return cached[1]
+        rot = {str(k): round(r, 4) for k, r in sorted(mosaic_rotations(self.project).items())}
+        self._rotations = (key, rot)
+        return rot
 
     def path(self) -> tuple[np.ndarray, dict[int, tuple[float, float]], Any, int]:
         """(corrected positions, anchors, traverse, version), recomputed only on change."""
@@ -68,16 +102,33 @@ class SiteState:
 
 
 def _state(request: Request) -> SiteState:
-    return request.app.state.site  # type: ignore[no-any-return]
+    site: SiteState = request.app.state.site  # starlette's State is untyped
+    return site
 
 
-def _user(request: Request, body: dict[str, Any] | None = None) -> str:
-    if body and isinstance(body.get("user"), str):
-        return body["user"]
-    return request.headers.get("x-rovermap-user", "anonymous")
+def _user(request: Request, body: object = None) -> str:
+    """The author of an edit: the authenticated account (a name in a body or header is
+    ignored)."""
+    return auth.account(request).name
 
 
 async def _json_body(request: Request) -> dict[str, Any]:
+    """The body as a JSON object, size- and depth-limited (prefer :func:`schema.decode` on
+    :func:`read_body` with a typed struct)."""
+    raw = await read_body(request)
+    if schema.depth(raw) > schema.MAX_DEPTH:
+        raise InputError(f"request body nested deeper than {schema.MAX_DEPTH} levels")
+    try:
+        body = json.loads(raw or b"null")
+    except (ValueError, UnicodeDecodeError, RecursionError) as exc:
+        raise InputError(f"malformed JSON body: {exc}") from exc
+    if not isinstance(body, dict):
+        raise InputError("the request body must be a JSON object")
+    return body
+
+
+async def read_body(request: Request) -> bytes:
+    """The raw request body, refused (413) beyond ``settings.max_body`` bytes."""
     limit = request.app.state.settings.max_body
     declared = request.headers.get("content-length")
     if declared is not None and declared.isdigit() and int(declared) > limit:
@@ -89,27 +140,16 @@ async def _json_body(request: Request) -> dict[str, Any]:
         if size > limit:
             raise PayloadTooLargeError(f"request body exceeds {limit} bytes")
         chunks.append(chunk)
-    try:
-        body = json.loads(b"".join(chunks) or b"null")
-    except (ValueError, UnicodeDecodeError) as exc:
-        raise InputError(f"malformed JSON body: {exc}") from exc
-    if not isinstance(body, dict):
-        raise InputError("the request body must be a JSON object")
-    return body
+    return b"".join(chunks)
 
 
 def _int(value: Any, name: str, *, required: bool = True) -> int | None:
+    """A path or query parameter as an integer within SQLite's range (digits only)."""
     if value is None and not required:
         return None
-    if isinstance(value, bool) or not isinstance(value, int | float | str):
+    if not isinstance(value, str):
         raise InputError(f"{name} must be an integer, got {value!r}")
-    try:
-        f = float(value)
-    except ValueError as exc:
-        raise InputError(f"{name} must be an integer, got {value!r}") from exc
-    if not math.isfinite(f) or f != int(f):
-        raise InputError(f"{name} must be an integer, got {value!r}")
-    return int(f)
+    return schema.query_int(value, name)
 
 
 def _float_arg(request: Request, name: str) -> float:
@@ -125,9 +165,8 @@ def _float_arg(request: Request, name: str) -> float:
 
 # -- site and layers --------------------------------------------------------------------------
 def _tile_url(layer: dict[str, Any]) -> str:
-    info = layer["info"]
-    path = info.get("path") or f"{{z}}/{{x}}/{{y}}.{info.get('ext', 'webp')}"
-    return f"/tiles/{layer['id']}/{path}"
+    """``/tiles/<id>/<build>/{z}/{x}/{y}.<ext>`` (:func:`rovermap.layers.tile_url`)."""
+    return Layer.from_row(layer).tile_url
 
 
 def site(request: Request) -> JSONResponse:
@@ -148,33 +187,32 @@ def site(request: Request) -> JSONResponse:
         "name": p.get_meta("site_name", p.root.name),
         "frame": frame.to_dict() if frame else None,
         "extent": [float(v) for v in extent],
+        "demo_progress": p.get_meta("demo_progress"),  # `rovermap demo` building (cli/demo.py)
         **st.versions(),
     })
 
 
 def layers(request: Request) -> JSONResponse:
-    out = [lay | {"tile_url": _tile_url(lay)}
-           for lay in _state(request).project.layers() if lay["kind"] != "mosaic"]
+    """The basemap layers top first (highest ``position`` first), as the page and
+    ``rovermap basemap list`` show them."""
+    rows = sorted(_state(request).project.layers(), key=lambda lay: -int(lay["position"]))
+    out = [lay | {"tile_url": _tile_url(lay)} for lay in rows if lay["kind"] != "mosaic"]
     return JSONResponse(out)
 
 
 async def patch_layer(request: Request) -> JSONResponse:
-    body = await _json_body(request)
+    body = schema.decode(await read_body(request), schema.LayerPatch)
     fields: dict[str, Any] = {}
-    if "visible" in body:
-        if not isinstance(body["visible"], bool):
-            raise InputError("visible must be true or false")
-        fields["visible"] = int(body["visible"])
-    if "opacity" in body:
-        o = body["opacity"]
-        if isinstance(o, bool) or not isinstance(o, int | float) or not 0 <= o <= 1:
-            raise InputError("opacity must be a number from 0 to 1")
-        fields["opacity"] = float(o)
-    if "position" in body:
-        fields["position"] = _int(body["position"], "position")
+    if body.visible is not None:
+        fields["visible"] = int(body.visible)
+    if body.opacity is not None:
+        fields["opacity"] = body.opacity
+    if body.position is not None:
+        fields["position"] = body.position
     if not fields:
         raise InputError("nothing to change: give visible, opacity or position")
     lay = _state(request).project.update_layer(request.path_params["layer"], **fields)
+    _notify(request.app)
     return JSONResponse(lay | {"tile_url": _tile_url(lay)})
 
 
@@ -212,7 +250,10 @@ def traverse(request: Request) -> JSONResponse:
     pos, anchors, trav, version = _state(request).path()
     if trav is None:
         return JSONResponse({"version": version, "n": 0, "reported": [], "corrected": [],
-                             "sol": [], "site": [], "drive": [], "pairs": [], "anchors": {}})
+                             "sol": [], "site": [], "drive": [], "pairs": [], "anchors": {},
+                             "locations": [], "reference": None, "mosaic_rotations": {}})
+    products = (int(m["point"]) for m in _state(request).project.mosaics())
+    ref = trav.corrected_xy
     return JSONResponse({
         "version": version,
         "n": len(trav),
@@ -221,6 +262,14 @@ def traverse(request: Request) -> JSONResponse:
         "sol": trav.sol.tolist(), "site": trav.site.tolist(), "drive": trav.drive.tolist(),
         "pairs": trav.pairs.tolist(),
         "anchors": {str(k): list(v) for k, v in sorted(anchors.items())},
+        # the correctable points (rovermap.traverse.locations) and the imported reference
+        # path (flat like `corrected`, null where a row has none; null without any)
+        "locations": traverse_locations(trav, products).tolist(),
+        "reference": None if ref is None else
+        [v if math.isfinite(v) else None for v in ref.ravel().tolist()],
+        # per anchored location whose correction carries a heading: the rotation (degrees
+        # clockwise) its mosaic and DEM are drawn with (rovermap.localize.run.mosaic_rotations)
+        "mosaic_rotations": _state(request).rotations(),
     })
 
 
@@ -242,6 +291,7 @@ def location(request: Request) -> JSONResponse:
         "drive": drive, "pairs": int(trav.pairs[idx]),
         "reported": trav.xy[idx].tolist(), "corrected": pos[idx].tolist(), "lonlat": lonlat,
         "anchored": idx in anchors,
+        **_reference_offset(p, trav, pos, idx),
         "history": corrections.history(p, idx),
         "meta": p.location_meta(site_no, drive),
         "props": (trav.props[idx] if trav.props else {}),
@@ -249,29 +299,46 @@ def location(request: Request) -> JSONResponse:
     })
 
 
+def _reference_offset(p: Project, trav: Any, pos: np.ndarray, idx: int) -> dict[str, Any]:
+    """The imported reference position of point ``idx`` and the corrected position's offset
+    from it: east/north site metres and the ground distance on the body's sphere."""
+    ref = trav.corrected_xy
+    if ref is None or not np.isfinite(ref[idx]).all():
+        return {"reference": None, "reference_offset": None}
+    dx, dy = (pos[idx] - ref[idx]).tolist()
+    ground = None if p.site is None else float(
+        p.site.ground_distance(ref[idx, 0], ref[idx, 1], pos[idx, 0], pos[idx, 1]))
+    return {"reference": ref[idx].tolist(),
+            "reference_offset": {"dx": dx, "dy": dy, "distance_m": ground}}
+
+
 def _event_json(ev: Any) -> dict[str, Any]:
     return {"id": ev.id, "ts": ev.ts, "user": ev.user, "kind": ev.kind, "point": ev.point,
             "from": list(ev.from_xy) if ev.from_xy else None,
-            "to": list(ev.to_xy) if ev.to_xy else None, "target": ev.target}
+            "to": list(ev.to_xy) if ev.to_xy else None, "target": ev.target,
+            "heading_deg": ev.heading_deg, "auto": ev.auto}
+
+
+_EDIT_BODIES: dict[str, type[schema.Body]] = {
+    "move": schema.MoveBody, "reset": schema.ResetBody, "restore": schema.RestoreBody,
+    "undo": schema.Edit, "redo": schema.Edit,
+}
 
 
 async def _edit(request: Request, kind: str) -> JSONResponse:
-    body = await _json_body(request)
-    base = _int(body.get("base_version"), "base_version")
+    body = schema.decode(await read_body(request), _EDIT_BODIES[kind])
     kwargs: dict[str, Any] = {}
-    if kind in ("move", "reset"):
-        kwargs["point"] = _int(body.get("point"), "point")
-    if kind == "move":
-        x, y = body.get("x"), body.get("y")
-        if isinstance(x, bool) or isinstance(y, bool) or not isinstance(x, int | float) \
-                or not isinstance(y, int | float):
-            raise InputError("x and y must be numbers")
-        kwargs["to"] = (x, y)
-    if kind == "restore":
-        kwargs["target"] = _int(body.get("version"), "version")
+    if isinstance(body, schema.MoveBody):
+        kwargs.update(point=body.point, to=(body.x, body.y), heading_deg=body.heading_deg)
+    elif isinstance(body, schema.ResetBody):
+        kwargs["point"] = body.point
+    elif isinstance(body, schema.RestoreBody):
+        kwargs["target"] = body.version
+    assert isinstance(body, schema.MoveBody | schema.ResetBody | schema.RestoreBody | schema.Edit)
     p = _state(request).project
     ev = await asyncio.to_thread(
-        corrections.append, p, kind, user=_user(request, body), base_version=base, **kwargs)
+        corrections.append, p, kind, user=_user(request), base_version=body.base_version,
+        **kwargs)
     _notify(request.app)
     return JSONResponse({"version": ev.id, "event": _event_json(ev)})
 
@@ -305,45 +372,120 @@ def _notify(app: Starlette) -> None:
     app.state.wake.set()
 
 
+Versions = dict[str, int]
+Change = tuple[str, Versions, Any]
+"""A stream item: ``("version", versions, None)`` or ``("correction", versions, event)``."""
+_COUNTERS = ("version", "traverse_version", "mosaics_version", "layers_version",
+             "proposals_version")
+POLL_SECONDS = 0.1
+"""How often a server re-reads the counters when nothing woke it (another process's commit on
+SQLite; PostgreSQL also wakes it at once through LISTEN/NOTIFY)."""
+
+
+def _event_id(v: Versions) -> str:
+    """The SSE ``id:`` of a state: its counters, dot-separated (``Last-Event-ID`` parses it)."""
+    return ".".join(str(v.get(k, 0)) for k in _COUNTERS)
+
+
+def _parse_event_id(raw: str | None) -> Versions | None:
+    parts = (raw or "").strip().split(".")
+    if len(parts) == 4:  # an id from before proposals_version: it had not changed
+        parts.append("0")
+    if len(parts) != len(_COUNTERS) or not all(p.isdigit() and len(p) < 19 for p in parts):
+        return None
+    return dict(zip(_COUNTERS, map(int, parts), strict=True))
+
+
+def _changes(p: Project, last: Versions) -> tuple[Versions, list[Change]]:
+    """What happened since ``last``: each correction event (in order), then the new counters
+    if anything else changed.  Runs in a worker thread."""
+    now = p.versions()
+    out: list[Change] = []
+    if now["version"] != last.get("version"):
+        for ev in corrections.events(p, after=last.get("version", 0)):
+            if ev.id > now["version"]:
+                break
+            out.append(("correction", {**now, "version": ev.id}, _event_json(ev)))
+    others = [k for k in _COUNTERS if k != "version"]
+    if any(now[k] != last.get(k) for k in others) or (
+            not out and now["version"] != last.get("version")):
+        out.append(("version", now, None))
+    return now, out
+
+
+def _sse(change: Change) -> str:
+    kind, versions, event = change
+    data = versions if event is None else {**versions, "event": event}
+    return f"id: {_event_id(versions)}\nevent: {kind}\ndata: {json.dumps(data)}\n\n"
+
+
 async def _poller(app: Starlette) -> None:
     """Watch the database (other workers, the CLI) and tell every listener about changes."""
     st: SiteState = app.state.site
     last = await asyncio.to_thread(st.versions)
     while True:
         with contextlib.suppress(asyncio.TimeoutError):
-            await asyncio.wait_for(app.state.wake.wait(), timeout=0.25)
+            await asyncio.wait_for(app.state.wake.wait(), timeout=POLL_SECONDS)
         app.state.wake.clear()
         try:
-            now = await asyncio.to_thread(st.versions)
+            now, changes = await asyncio.to_thread(_changes, st.project, last)
         except Exception:
             continue
-        if now != last:
-            last = now
-            msg = f"event: version\ndata: {json.dumps(now)}\n\n"
+        last = now
+        for change in changes:
             for q in list(st.listeners):
-                q.put_nowait(msg)
+                q.put_nowait(change)
 
 
 async def stream(request: Request) -> StreamingResponse:
+    """``GET /api/stream``: Server-Sent Events, each with an ``id:``.
+
+    A client reconnecting with ``Last-Event-ID`` gets every correction event it missed, once
+    each and in order, then the current counters if anything else changed; a new client gets
+    the current counters.
+    """
     st = _state(request)
-    q: asyncio.Queue[str] = asyncio.Queue()
-    st.listeners.add(q)
-    first = await asyncio.to_thread(st.versions)
+    q: asyncio.Queue[Change] = asyncio.Queue()
+    st.listeners.add(q)  # before reading the state: nothing falls between replay and live
+    since = _parse_event_id(request.headers.get("last-event-id")
+                            or request.query_params.get("last_event_id"))
+    if since is None:
+        now = await asyncio.to_thread(st.versions)
+        backlog: list[Change] = [("version", now, None)]
+    else:
+        now, backlog = await asyncio.to_thread(_changes, st.project, since)
 
     async def events() -> AsyncIterator[str]:
+        sent = dict(since or now)
         try:
-            yield f"retry: 1000\nevent: version\ndata: {json.dumps(first)}\n\n"
+            yield "retry: 1000\n\n"
+            for change in backlog:
+                sent = change[1]
+                yield _sse(change)
+            sent = now
             while True:
                 try:
-                    msg = await asyncio.wait_for(q.get(), timeout=15)
+                    change = await asyncio.wait_for(q.get(), timeout=15)
                 except TimeoutError:
-                    msg = ": keep-alive\n\n"
-                yield msg
+                    yield ": keep-alive\n\n"
+                    continue
+                kind, versions, _ = change
+                if kind == "correction" and versions["version"] <= sent["version"]:
+                    continue  # already replayed
+                if kind == "version" and versions == sent:
+                    continue
+                sent = versions
+                yield _sse(change)
         finally:
             st.listeners.discard(q)
 
     return StreamingResponse(events(), media_type="text/event-stream",
                              headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"})
+
+
+def openapi(request: Request) -> JSONResponse:
+    """The request bodies' schema (OpenAPI components, from :mod:`.schema`)."""
+    return JSONResponse(schema.openapi())
 
 
 # -- export, mosaics, overlay -----------------------------------------------------------------
@@ -371,57 +513,46 @@ def mosaics(request: Request) -> JSONResponse:
 
 
 async def mosaic_order(request: Request) -> JSONResponse:
-    body = await _json_body(request)
-    point = _int(request.path_params["point"], "point")
+    body = schema.decode(await read_body(request), schema.MosaicOrder)
+    point = schema.path_int(request.path_params["point"], "point")
     p = _state(request).project
-    await asyncio.to_thread(p.set_mosaic_order, point, str(body.get("where")))
+    await asyncio.to_thread(p.set_mosaic_order, point, body.where)
     _notify(request.app)
     return JSONResponse({"ok": True, **_state(request).versions()})
 
 
 def overlay(request: Request) -> JSONResponse:
-    z = _int(request.query_params.get("z"), "z")
-    x = _int(request.query_params.get("x"), "x")
-    y = _int(request.query_params.get("y"), "y")
+    z = schema.query_int(request.query_params.get("z"), "z")
+    x = schema.query_int(request.query_params.get("x"), "x")
+    y = schema.query_int(request.query_params.get("y"), "y")
     w = request.query_params.get("without")
     without = None if w in (None, "") else _int(w, "without")
     st = _state(request)
     pos, _, _, _ = st.path()
+    rotated = {int(k) for k in st.rotations()}
+    # rotated mosaics (a correction with a heading) are left out of the culling, which works
+    # on axis-aligned footprints: placed nowhere here, the page draws them directly
+    placed: Any = pos if not rotated else {
+        i: xy for i, xy in enumerate(pos.tolist()) if i not in rotated}
     from ..overlay import overlay_plan
 
-    return JSONResponse(overlay_plan(st.project, z, x, y, pos, without=without))
+    return JSONResponse(overlay_plan(st.project, z, x, y, placed, without=without,
+                                     service=st.overlay()))
 
 
-# -- front end --------------------------------------------------------------------------------
-def _index(web: Path) -> Any:
-    def index(request: Request) -> Response:
-        f = web / "index.html"
-        if not f.exists():
-            return JSONResponse({"error": f"front end not found at {f}"}, status_code=404)
-        return FileResponse(f, headers={"Cache-Control": "no-cache"})
-
-    return index
-
-
-class CachedStatic(StaticFiles):
-    """Static files with a Cache-Control header (0: always revalidate, by ETag)."""
-
-    def __init__(self, *, directory: Path, max_age: int) -> None:
-        super().__init__(directory=directory)
-        self.cache_control = "no-cache" if max_age <= 0 else f"public, max-age={max_age}"
-
-    def file_response(self, *args: Any, **kwargs: Any) -> Response:
-        resp = super().file_response(*args, **kwargs)
-        resp.headers["Cache-Control"] = self.cache_control
-        return resp
+# -- front end: src/rovermap/server/frontend.py (the built bundle, from the package) --------
 
 
 def create_app(settings: Settings) -> Any:
     """The ASGI app for the project folder ``settings.data``."""
     project = Project(settings.data, create=True)
-    web = settings.web_dir
+    auth.check_exposure(settings.host, project)  # also for `uvicorn --factory` started by hand
+    static = settings.static()
+    warn_if_missing(static)
     routes = [
-        Route("/", _index(web)),
+        *frontend_routes(static),
+        *wmts_routes, *tilejson_routes, *profile_routes,
+        *proposal_routes,
         Route("/api/site", site),
         Route("/api/layers", layers),
         Route("/api/layers/{layer}", patch_layer, methods=["PATCH"]),
@@ -440,28 +571,39 @@ def create_app(settings: Settings) -> Any:
         Route("/api/mosaics", mosaics),
         Route("/api/mosaics/{point}/order", mosaic_order, methods=["POST"]),
         Route("/api/overlay", overlay),
+        Route("/api/login", auth.login, methods=["POST"]),
+        Route("/api/logout", auth.logout, methods=["POST"]),
+        Route("/api/me", auth.me),
+        Route("/api/auth", auth.check),
+        Route("/api/openapi.json", openapi),
     ]
-    if (web / "src").is_dir():
-        routes.append(Mount("/src", CachedStatic(directory=web / "src", max_age=0)))
-    if (web / "node_modules").is_dir():
-        routes.append(Mount("/vendor", CachedStatic(directory=web / "node_modules",
-                                                    max_age=86400)))
 
     @contextlib.asynccontextmanager
     async def lifespan(app: Starlette) -> AsyncIterator[None]:
         task = asyncio.create_task(_poller(app))
+        stop = threading.Event()
+        if project.db_url is not None:  # other servers' commits wake the poller at once
+            from ..db.postgres import listen
+
+            loop = asyncio.get_running_loop()
+            threading.Thread(target=listen, name="rovermap-listen", daemon=True, args=(
+                project.db_url, lambda: loop.call_soon_threadsafe(app.state.wake.set), stop,
+            )).start()
         try:
             yield
         finally:
+            stop.set()
             task.cancel()
             with contextlib.suppress(asyncio.CancelledError):
                 await task
 
     app = Starlette(routes=routes, lifespan=lifespan,
-                    exception_handlers={RovermapError: rovermap_error})
+                    exception_handlers={RovermapError: rovermap_error,
+                                        HTTPException: http_error, Exception: server_error})
     app.state.settings = settings
     app.state.site = SiteState(project)
     app.state.wake = asyncio.Event()
     store = TileStore(project.tiles_dir, settings.tile_cache_mb << 20)
     app.state.tiles = store
-    return TileMiddleware(app, store)
+    hosts = auth.default_hosts(settings.host, settings.allowed_hosts)
+    return auth.Guard(TileMiddleware(app, store), project, hosts)

@@ -5,9 +5,13 @@ Sample (all optional)::
     ROVERMAP_DATA=./rovermap-data     # project folder
     ROVERMAP_HOST=127.0.0.1           # listen address; never 0.0.0.0 unless you mean it
     ROVERMAP_PORT=8000
-    ROVERMAP_WEB_DIR=./web            # front-end folder (index.html, src/, node_modules/)
+    ROVERMAP_STATIC_DIR=...           # a built front end (index.html, assets/); default: the
+                                      # package's rovermap/server/static (npm run build)
     ROVERMAP_TILE_CACHE_MB=256        # in-memory tile cache per worker
     ROVERMAP_MAX_BODY=65536           # largest accepted JSON request body, bytes
+
+``ROVERMAP_WEB_DIR`` (the unbundled source folder of earlier versions) is no longer read: the
+front end is always the built one.
 """
 
 from __future__ import annotations
@@ -16,27 +20,38 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-_REPO_WEB = Path(__file__).resolve().parents[3] / "web"
-
 
 @dataclass(frozen=True)
 class Settings:
     data: Path
     host: str = "127.0.0.1"
     port: int = 8000
-    web_dir: Path = _REPO_WEB
+    static_dir: Path | None = None
+    """The built front end; None: the package's ``static`` folder (see :mod:`.frontend`)."""
     tile_cache_mb: int = 256
     max_body: int = 65536
+    allowed_hosts: tuple[str, ...] = ()
+    """Host names accepted besides the bind address and localhost (H4: --allowed-host)."""
 
     @classmethod
     def from_env(cls, data: Path | None = None, **overrides: object) -> Settings:
         env = os.environ
+        static = env.get("ROVERMAP_STATIC_DIR")
         s = cls(
             data=Path(data or env.get("ROVERMAP_DATA", "rovermap-data")),
             host=env.get("ROVERMAP_HOST", "127.0.0.1"),
             port=int(env.get("ROVERMAP_PORT", "8000")),
-            web_dir=Path(env.get("ROVERMAP_WEB_DIR", str(_REPO_WEB))),
+            static_dir=Path(static) if static else None,
             tile_cache_mb=int(env.get("ROVERMAP_TILE_CACHE_MB", "256")),
             max_body=int(env.get("ROVERMAP_MAX_BODY", "65536")),
+            allowed_hosts=tuple(h for h in env.get("ROVERMAP_ALLOWED_HOSTS", "").split(",") if h),
         )
         return cls(**{**s.__dict__, **{k: v for k, v in overrides.items() if v is not None}})
+
+    def static(self) -> Path:
+        """The folder the map page is served from."""
+        if self.static_dir is not None:
+            return self.static_dir
+        from .frontend import package_static
+
+        return package_static()

@@ -1,4 +1,4 @@
-"""The tile fast path: a raw ASGI handler for ``GET /tiles/<layer>/<z>/<x>/<y>.<ext>``.
+"""The tile fast path: a raw ASGI handler for ``GET /tiles/<layer>/<build>/<z>/<x>/<y>.<ext>``.
 
 Tiles are the bulk of the traffic (a map view pulls dozens per pan), so they bypass routing,
 thread pools and response classes: the path is split and validated in place, the file is read
@@ -6,9 +6,13 @@ with one ``os.read`` into a bounded in-memory LRU, and the bytes go out in one `
 names matching ``[A-Za-z0-9_-]+`` and decimal integers ever reach the file system, so ``..``,
 encoded slashes and absolute paths cannot name a file outside ``DATA/tiles`` (they are 404).
 
-Caching: tiles are immutable once their pyramid is complete (a rebuilt layer gets new files and
-so a new ETag), so responses carry ``Cache-Control: public, max-age=31536000, immutable`` and an
-``ETag`` from the file's size and mtime; ``If-None-Match`` gets a 304.
+Caching: a URL names one build of a layer (:func:`rovermap.layers.tile_url`), and a build's
+files never change (a rebuilt layer is a new build, under new URLs, and its old build folder is
+deleted, so old URLs become 404, never new bytes).  So responses carry ``Cache-Control: public,
+max-age=31536000, immutable`` and an ``ETag`` from the file's size and mtime, ``If-None-Match``
+gets a 304, and the in-memory LRU never needs invalidating.  URLs without a build (the layout
+before builds, ``/tiles/<layer>/<z>/<x>/<y>.<ext>``) are 404; the build ``0`` names a pyramid
+stored straight in ``DATA/tiles/<layer>/`` (:data:`rovermap.layers.LEGACY_BUILD`).
 """
 
 from __future__ import annotations
@@ -17,7 +21,10 @@ import os
 import re
 from collections import OrderedDict
 from pathlib import Path
-from typing import Any
+
+from starlette.types import ASGIApp, Receive, Scope, Send
+
+from ..layers import LEGACY_BUILD, is_build_id
 
 _NAME = re.compile(r"^[A-Za-z0-9_-]{1,128}$")
 MEDIA = {"webp": b"image/webp", "jpeg": b"image/jpeg", "jpg": b"image/jpeg", "png": b"image/png",
@@ -35,20 +42,24 @@ class TileStore:
         self.used = 0
 
     def resolve(self, path: str) -> tuple[str, str] | None:
-        """``/tiles/a/1/2/3.webp`` -> (cache key, file path), or None when not a tile path."""
+        """``/tiles/a/b123/1/2/3.webp`` -> (cache key, file path), or None when not a tile
+        path of a build (see the module docstring)."""
         parts = path.split("/")
-        # ['', 'tiles', layer, z, x, 'y.ext']
-        if len(parts) != 6 or parts[1] != "tiles":
+        # ['', 'tiles', layer, build, z, x, 'y.ext']
+        if len(parts) != 7 or parts[1] != "tiles":
             return None
-        layer, z, x, last = parts[2], parts[3], parts[4], parts[5]
+        layer, build, z, x, last = parts[2], parts[3], parts[4], parts[5], parts[6]
         y, dot, ext = last.partition(".")
         if not dot or ext not in MEDIA or ext == "json":
             return None
-        if not (_NAME.match(layer) and z.isdigit() and x.isdigit() and y.isdigit()):
+        if not (_NAME.match(layer) and is_build_id(build) and z.isdigit() and x.isdigit()
+                and y.isdigit()):
             return None
         if len(z) > 3 or len(x) > 9 or len(y) > 9:
             return None
-        return path, f"{self.root}/{layer}/{int(z)}/{int(x)}/{int(y)}.{ext}"
+        folder = f"{self.root}/{layer}" if build == LEGACY_BUILD else \
+            f"{self.root}/{layer}/{build}"
+        return path, f"{folder}/{int(z)}/{int(x)}/{int(y)}.{ext}"
 
     def get(self, key: str, file: str) -> tuple[bytes, bytes] | None:
         """(body, etag) of a tile, or None when it does not exist."""
@@ -76,7 +87,8 @@ class TileStore:
         return item
 
     def invalidate(self, layer: str | None = None) -> None:
-        """Drop cached tiles (of one layer, or all) after a layer is rebuilt or removed."""
+        """Drop cached tiles (of one layer, or all), to free memory after a layer is removed
+        (a rebuilt layer needs none: its URLs are new)."""
         if layer is None:
             self.cache.clear()
             self.used = 0
@@ -92,11 +104,11 @@ _NOT_FOUND = b'{"error": "no such tile"}'
 class TileMiddleware:
     """ASGI middleware answering tile requests itself and passing everything else on."""
 
-    def __init__(self, app: Any, store: TileStore) -> None:
+    def __init__(self, app: ASGIApp, store: TileStore) -> None:
         self.app = app
         self.store = store
 
-    async def __call__(self, scope: dict[str, Any], receive: Any, send: Any) -> None:
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http" or not scope["path"].startswith("/tiles/"):
             await self.app(scope, receive, send)
             return
@@ -132,7 +144,7 @@ class TileMiddleware:
         await send({"type": "http.response.body", "body": b"" if method == "HEAD" else body})
 
 
-async def _respond(send: Any, status: int, body: bytes, media: bytes) -> None:
+async def _respond(send: Send, status: int, body: bytes, media: bytes) -> None:
     await send({"type": "http.response.start", "status": status,
                 "headers": [(b"content-type", media),
                             (b"content-length", str(len(body)).encode())]})

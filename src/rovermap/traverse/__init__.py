@@ -18,6 +18,13 @@ Formats (``fmt``, detected from the extension and, for tables, the columns):
 
 ``convention="mer"`` reads local ``x``/``y``/``z`` as MER site frames (+X north, +Y east,
 +Z down) and converts them to x east / y north / z up, once, here.
+
+Tables are read by the one tabular reader (:mod:`rovermap.tables`) and CRSs follow the one CRS
+policy (:func:`rovermap.body.resolve_crs`: an Earth CRS is an error naming the file unless
+``--crs`` gives the body's).  Local metres (RAW odometry, ``x``/``y``) are ground metres placed
+with the site's local scale (:meth:`rovermap.body.SiteFrame.place_ground`).  Which points are
+correctable locations: :mod:`.locations` (pairs from a PDS index: :mod:`.pds`); the imported
+reference path and ``adopt-reference``: :mod:`.reference`.
 """
 
 from __future__ import annotations
@@ -32,7 +39,7 @@ from ..body import SiteFrame
 from ..errors import InputError, InputNotFoundError
 from ..models import Traverse
 from .mer import build_mer, is_mer_table
-from .tables import Table, build_traverse, read_csv
+from .tables import POSITION_SOURCES, Table, build_traverse, read_csv
 from .vector import read_vector
 
 FORMATS = ("csv", "geojson", "kml", "shp", "gpkg", "mer")
@@ -71,8 +78,14 @@ def read_traverse_with_site(
     convention: Literal["enu", "mer"] = "enu",
     fmt: str | None = None,
     origin: tuple[float, float] | None = None,
+    positions: str = "auto",
+    notes: list[str] | None = None,
 ) -> tuple[Traverse, SiteFrame]:
     """Read a traverse; return it with the site frame it is in.
+
+    ``positions`` (``auto``, ``geometry``, ``columns``) picks between a vector file's feature
+    geometry and its coordinate columns where it has both; when they disagree by more than a
+    few metres a message saying so, which was used and why is appended to ``notes``.
 
     When ``site`` is None a site is created at the first point (for the MER table, in the
     table's own equirectangular projection), so that an empty project can import a traverse.
@@ -88,19 +101,24 @@ def read_traverse_with_site(
     if p.is_dir():
         raise InputError(f"{p}: is a folder, not a traverse file")
     if p.stat().st_size == 0:
-        raise InputError(f"{p}: empty file")
+        raise InputError(f"{p}: the file is empty")
     fmt = fmt.lower() if fmt else detect_format(p)
     if fmt not in FORMATS:
         raise InputError(f"unknown traverse format {fmt!r}; use one of {', '.join(FORMATS)}")
     if convention not in ("enu", "mer"):
         raise InputError(f"unknown frame convention {convention!r} (use 'enu' or 'mer')")
+    if positions not in POSITION_SOURCES:
+        raise InputError(f"unknown position source {positions!r} (use one of "
+                         f"{', '.join(POSITION_SOURCES)})")
     t = _table(p, fmt)
     if fmt == "mer" or is_mer_table(t):
         if not is_mer_table(t):
             raise InputError(f"{p}: not an Analyst's Notebook table: need columns SITE, DRIVE, "
                              f"RAW_X, RAW_Y, CORRECTED_X, CORRECTED_Y; found {list(t.cols)}")
-        return build_mer(t, site=site, crs=crs, convention=convention, origin=origin)
-    return build_traverse(t, site=site, crs=crs, convention=convention)
+        return build_mer(t, site=site, crs=crs, convention=convention, origin=origin,
+                         positions=positions, notes=notes)
+    return build_traverse(t, site=site, crs=crs, convention=convention, positions=positions,
+                          notes=notes)
 
 
 def read_traverse(
@@ -120,7 +138,7 @@ def read_traverse(
     >>> f = pathlib.Path(tempfile.mkdtemp()) / "t.csv"
     >>> _ = f.write_text("Sol,Site,Drive,X,Y\\n1,1,0,0,0\\n2,1,10,3.5,-2\\n")
     >>> t = read_traverse(f, site=SiteFrame.from_reference(lat=-14.57, lon=175.47))
-    >>> t.xy.tolist(), t.drive.tolist()
+    >>> t.xy.round(6).tolist(), t.drive.tolist()     # local metres: ground metres, to 1e-7
     ([[0.0, 0.0], [3.5, -2.0]], [0, 10])
     """
     return read_traverse_with_site(path, site=site, crs=crs, convention=convention, fmt=fmt)[0]

@@ -17,11 +17,18 @@ measured with this module, checked in ``tests/traverse/test_real.py``):
   CORRECTED steps gives ``dE = 0.964 dX + 0.025 dY``, ``dN = -0.012 dX + 0.979 dY``.  So the table
   is read with ``--convention enu`` (the default); ``mer`` (+X north, +Y east) would swap the axes,
   and is refused for a table whose CORRECTED columns contradict it.  ``RAW_Z`` is all zero.
-* RAW steps match CORRECTED steps with median length ratio 0.99, so RAW is in the same metres as
-  CORRECTED (the equirectangular metres, not ground metres, which would give a ratio of
-  1/cos(14.57 deg) = 1.033 east).  The reported path is therefore placed in the table's own
-  projection, ``CORRECTED[0] + (RAW - RAW[0])`` -- the start is where the team put the landing --
-  then converted to the site frame.  The total disagreement at the end of the traverse is 169 m.
+* RAW steps are the rover's odometry, in ground metres: placed as equirectangular metres of the
+  table's projection (lat_ts = 0) every drive came out 1 - cos(14.6 deg) = 3.2 % short east
+  (median 2.3 %, issue 10).  So a site created from the table keeps its central meridian but
+  takes true scale at the site (lat_ts = the site's latitude), and the reported path is
+  ``CORRECTED[first] + RAW - RAW[first]`` placed step by step with the site's local scale
+  (:meth:`~rovermap.body.SiteFrame.place_ground`): the start is where the team put the landing,
+  and every drive is as long on the sphere as the rover measured it (checked to 0.1 % in
+  ``tests/traverse/test_real.py``).  CORRECTED stays reference data, converted from its own
+  projection.  The reported path then ends 263 m from CORRECTED (169 m when RAW was read as
+  lat_ts = 0 metres; the fit above is also more isotropic that way, 0.964 east / 0.979 north
+  against 0.933 / 0.979 in ground metres, so the table's RAW may have been made in projected
+  metres: ``--raw-units`` is not offered yet, see the issue-10 report).
 """
 
 from __future__ import annotations
@@ -33,11 +40,12 @@ from typing import Any
 import numpy as np
 import pyproj
 
-from ..body import MARS, SiteFrame, equirectangular_crs
+from ..body import MARS, SiteFrame, equirectangular_crs, resolve_crs
 from ..errors import InputError
 from ..models import Traverse
+from ..tables import Table, norm
 from ..types import FloatArray
-from .tables import Table, _check_finite, _crs, check_table, norm
+from .tables import _check_finite, _crs, body_lonlat, check_table, compare_positions
 
 REQUIRED = ("site", "drive", "rawx", "rawy", "correctedx", "correctedy")
 
@@ -115,23 +123,36 @@ def chain_sites(raw: FloatArray, site: np.ndarray) -> tuple[FloatArray, bool]:
 
 def build_mer(
     t: Table, *, site: SiteFrame | None, crs: str | None, convention: str,
-    origin: tuple[float, float] | None = None,
+    origin: tuple[float, float] | None = None, positions: str = "auto",
+    notes: list[str] | None = None,
 ) -> tuple[Traverse, SiteFrame]:
-    """Interpret an Analyst's Notebook traverse table (see the module docstring)."""
+    """Interpret an Analyst's Notebook traverse table (see the module docstring).
+
+    As a shapefile/GeoPackage the table has feature geometry too; where it disagrees with the
+    columns (Spirit's ``MERA_TRAVERSE.shp``: 440 m at the start) a note says so
+    (:func:`~.tables.compare_positions`).  The reference positions come from the columns
+    (the table's own values; the geometry is a later conversion) unless ``positions`` is
+    ``"geometry"``.
+    """
     path = t.path
     check_table(t, convention)
     c = {name: _col(t, name) for name in
          (*REQUIRED, "rawz", "startsol", "endsol", "lon", "lat", "sol")}
-    site_no = t.numbers(c["site"]).astype(np.int64)  # type: ignore[arg-type]
-    drive = t.numbers(c["drive"]).astype(np.int64)  # type: ignore[arg-type]
+    missing = [name.upper() for name in REQUIRED if c[name] is None]
+    if missing:
+        raise InputError(f"{path}: an Analyst's Notebook traverse table needs the column(s) "
+                         f"{', '.join(missing)}")
+    req = {name: col for name in REQUIRED if (col := c[name]) is not None}
+    site_no = t.numbers(req["site"]).astype(np.int64)
+    drive = t.numbers(req["drive"]).astype(np.int64)
     solc = c["startsol"] or c["sol"]
     sol = (t.numbers(solc, required=False) if solc else np.full(len(t), np.nan))
     end_sol = t.numbers(c["endsol"], required=False) if c["endsol"] else sol
-    rx = t.numbers(c["rawx"], what="RAW_X")  # type: ignore[arg-type]
-    ry = t.numbers(c["rawy"], what="RAW_Y")  # type: ignore[arg-type]
+    rx = t.numbers(req["rawx"], what="RAW_X")
+    ry = t.numbers(req["rawy"], what="RAW_Y")
     rz = t.numbers(c["rawz"], required=False) if c["rawz"] else np.full(len(t), np.nan)
-    cx = t.numbers(c["correctedx"], required=False)  # type: ignore[arg-type]
-    cy = t.numbers(c["correctedy"], required=False)  # type: ignore[arg-type]
+    cx = t.numbers(req["correctedx"], required=False)
+    cy = t.numbers(req["correctedy"], required=False)
     _check_finite(path, t.where, rx, ry)
     lon = t.numbers(c["lon"], required=False) if c["lon"] else None
     lat = t.numbers(c["lat"], required=False) if c["lat"] else None
@@ -143,6 +164,9 @@ def build_mer(
     rx, ry, rz, cx, cy = rx[order], ry[order], rz[order], cx[order], cy[order]
     if lon is not None and lat is not None:
         lon, lat = lon[order], lat[order]
+    feat = t.extra.get("feature_xy")
+    if feat is not None:
+        feat = np.asarray(feat, dtype=np.float64)[order]
 
     if convention == "mer":
         east, north, up = ry, rx, -rz
@@ -165,7 +189,7 @@ def build_mer(
     # the CRS of CORRECTED_X/Y
     body = site.body if site else MARS
     radius = body.radius_m
-    cor_crs: pyproj.CRS | None = _crs(crs, path)
+    cor_crs: pyproj.CRS | None = _crs(crs, path, body)
     eqc: tuple[float, float] | None = None
     if cor_crs is None and has_cor.any():
         if lon is not None and lat is not None:
@@ -182,32 +206,56 @@ def build_mer(
                 "columns and not a known mission frame): pass --crs")
         cor_crs = equirectangular_crs(body, eqc[0], eqc[1])
 
+    if feat is not None and cor_crs is not None and np.isfinite(feat).any():
+        gsrc = resolve_crs(str(path), body=body, stated=t.geom_crs)
+        glon, glat = body_lonlat(feat[:, 0], feat[:, 1], gsrc, body)
+        if lon is not None and lat is not None:
+            qlon, qlat, what = lon, lat, f"{c['lon']}/{c['lat']}"
+        else:
+            qlon, qlat = body_lonlat(cx, cy, cor_crs, body)
+            what = f"{c['correctedx']}/{c['correctedy']}"
+        used = "geometry" if positions == "geometry" else "columns"
+        note = compare_positions(
+            path, (glon, glat), (qlon, qlat), body, columns=what, used=used,
+            why="asked for" if positions != "auto" else
+            "the Analyst's Notebook values; the geometry is a later conversion")
+        if note and notes is not None:
+            notes.append(note)
+        if used == "geometry":
+            to_cor = pyproj.Transformer.from_crs(body.crs, cor_crs, always_xy=True)
+            gx, gy = to_cor.transform(glon, glat)
+            good = np.isfinite(gx) & np.isfinite(gy)
+            cx = np.where(good, gx, cx)
+            cy = np.where(good, gy, cy)
+            cor = np.column_stack([cx, cy])
+            has_cor = np.isfinite(cor).all(axis=1)
+
     chained, per_site = chain_sites(raw, site_no)
     first_cor = int(np.argmax(has_cor)) if has_cor.any() else -1
     if cor_crs is not None and first_cor >= 0:
         if site is None:
             tr = pyproj.Transformer.from_crs(cor_crs, body.crs, always_xy=True)
             lon0, lat0 = tr.transform(cx[first_cor], cy[first_cor])
-            kw: dict[str, Any] = {}
+            # the table's central meridian, true scale at the site (site metres are ground
+            # metres there; the table's lat_ts = 0 would make them 1/cos(lat) long east)
+            kw: dict[str, Any] = {"lat_ts": float(lat0)}
             if eqc is not None:
-                kw = {"lon_c": eqc[0], "lat_ts": eqc[1]}
+                kw["lon_c"] = eqc[0]
             site = SiteFrame.from_reference(lat=float(lat0), lon=float(lon0), body=body, **kw)
         cxs, cys = site.from_projected(cx, cy, cor_crs)
         corrected = np.column_stack([cxs, cys])
         corrected[~has_cor] = np.nan
-        # reported path in the table's projection, starting where the team put the first row
-        ex = cx[first_cor] + (chained[:, 0] - chained[first_cor, 0])
-        ny = cy[first_cor] + (chained[:, 1] - chained[first_cor, 1])
-        xs, ys = site.from_projected(ex, ny, cor_crs)
-        xy = np.column_stack([xs, ys])
+        # the reported path starts where the team put the first row; RAW steps are ground
+        # metres (the rover's odometry), placed with the site's local scale
+        xy = site.place_ground(corrected[first_cor], chained - chained[first_cor])
     else:
         if site is None:
             raise InputError(f"{path}: no CORRECTED positions to place the traverse and the "
                              "project has no site yet: add a basemap first")
         corrected = None
-        xy = chained.copy()
+        xy = site.place_ground((0.0, 0.0), chained)
     if origin is not None:
-        xy = chained - chained[0] + np.asarray(origin, dtype=np.float64)
+        xy = site.place_ground(np.asarray(origin, dtype=np.float64), chained - chained[0])
 
     props = [{"end_sol": None if not np.isfinite(es) else int(es),
               "raw": [float(a), float(b), None if not np.isfinite(z) else float(z)],

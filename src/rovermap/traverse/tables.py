@@ -1,185 +1,44 @@
-"""Tabular traverse readers and the shared column/CRS logic.
+"""Traverse tables: interpret a :class:`~rovermap.tables.Table` (from the one tabular reader,
+:mod:`rovermap.tables`, or from :mod:`.vector`) as a :class:`~rovermap.models.Traverse` in the
+site frame.
 
-Every reader produces a :class:`Table` (columns of raw values, one label per row naming the
-line or feature for error messages, optional geometry with the CRS the file carries) and
-:func:`build_traverse` turns it into a :class:`~rovermap.models.Traverse` in the site frame.
-
-Column names are matched case-insensitively, ignoring spaces, underscores and punctuation
-(``Easting_m``, ``EASTING (m)`` and ``easting`` are the same column); see :data:`ALIASES`.
+Column names are matched by :data:`rovermap.tables.ALIASES`; the CRS of the positions follows
+the one CRS policy, :func:`rovermap.body.resolve_crs` (an Earth CRS is an error unless
+``--crs`` gives the body's).  Local metres (``x``/``y`` columns: the rover's own ground metres
+from the site origin) are placed with the site's local scale
+(:meth:`~rovermap.body.SiteFrame.place_ground`), so distances driven stay true at any latitude.
 """
 
 from __future__ import annotations
 
-import csv
 import math
-import re
 from collections.abc import Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pyproj
 
-from ..body import MARS, SiteFrame
+from ..body import MARS, Body, SiteFrame, resolve_crs
 from ..errors import InputError
 from ..models import Traverse
+from ..tables import ALIASES, Table, jsonable, norm, read_csv
 from ..types import FloatArray
 
-ALIASES: dict[str, tuple[str, ...]] = {
-    "sol": ("sol", "startsol", "solstart", "firstsol", "sols", "solnumber"),
-    "end_sol": ("endsol", "solend", "lastsol"),
-    "site": ("site", "rmcsite", "siteindex", "siteid", "sitenumber"),
-    "drive": ("drive", "rmcdrive", "driveindex", "driveid", "drivenumber"),
-    "x": ("x", "xm", "localx", "sitex"),
-    "y": ("y", "ym", "localy", "sitey"),
-    "z": ("z", "zm", "localz", "sitez"),
-    "easting": ("easting", "eastingm", "east", "e"),
-    "northing": ("northing", "northingm", "north", "n"),
-    "lon": ("lon", "longitude", "long", "lng", "londeg", "longitudedeg", "lone", "eastlon"),
-    "lat": ("lat", "latitude", "latdeg", "latitudedeg"),
-    "elev": ("elev", "elevation", "elevm", "elevationm", "height", "alt", "altitude",
-             "elevgeoid"),
-    "heading": ("heading", "headingdeg", "yaw", "yawdeg", "azimuth"),
-    "pairs": ("pairs", "navcampairs", "stereopairs", "npairs", "numpairs", "navcam",
-              "navcamstereopairs", "nstereopairs"),
-}
-
-
-def norm(name: str) -> str:
-    """A column name reduced for matching: lower case, letters and digits only."""
-    return re.sub(r"[^0-9a-z]", "", str(name).lower())
-
-
-@dataclass
-class Table:
-    """Rows read from a file, before any interpretation."""
-
-    path: Path
-    cols: dict[str, list[Any]]
-    where: list[str]
-    geom: FloatArray | None = None
-    geom_z: FloatArray | None = None
-    geom_crs: str | None = None
-    kind: str = "table"
-    extra: dict[str, Any] = field(default_factory=dict)
-
-    def __len__(self) -> int:
-        return len(self.where)
-
-    def find(self, key: str) -> str | None:
-        """The file's column for the logical column ``key`` (see :data:`ALIASES`), or None."""
-        wanted = ALIASES.get(key, (key,))
-        by_norm = {norm(c): c for c in self.cols}
-        for w in wanted:
-            if w in by_norm:
-                return by_norm[w]
-        return None
-
-    def numbers(self, col: str, *, required: bool = True, what: str | None = None) -> FloatArray:
-        """Column ``col`` as floats; empty cells are NaN (an error when ``required``)."""
-        out = np.empty(len(self), dtype=np.float64)
-        comma = self.extra.get("decimal_comma", False)
-        for i, v in enumerate(self.cols[col]):
-            if v is None or (isinstance(v, str) and not v.strip()):
-                if required:
-                    raise InputError(f"{self.path}: {self.where[i]}: column {col!r} is empty"
-                                     + (f" ({what})" if what else ""))
-                out[i] = np.nan
-                continue
-            if isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool):
-                out[i] = float(v)
-                continue
-            s = str(v).strip()
-            try:
-                out[i] = float(s)
-            except ValueError:
-                try:
-                    if not comma:
-                        raise ValueError(s) from None
-                    out[i] = float(s.replace(",", "."))
-                except ValueError:
-                    raise InputError(f"{self.path}: {self.where[i]}: column {col!r} value "
-                                     f"{s!r} is not a number") from None
-        return out
-
-    def ints(self, key: str, fill: int) -> np.ndarray:
-        col = self.find(key)
-        if col is None:
-            return np.full(len(self), fill, dtype=np.int64)
-        v = self.numbers(col, required=False)
-        bad = np.isfinite(v) & (v != np.round(v))
-        if bad.any():
-            i = int(np.nonzero(bad)[0][0])
-            raise InputError(f"{self.path}: {self.where[i]}: column {col!r} value "
-                             f"{self.cols[col][i]!r} is not an integer")
-        return np.where(np.isfinite(v), v, fill).astype(np.int64)
-
-
-# -- CSV -----------------------------------------------------------------------------------------
-def read_csv(path: Path) -> Table:
-    """A delimited text table (comma, tab or semicolon; ``#`` comment lines are skipped).
-
-    With a tab or semicolon delimiter a decimal comma (``-0,06``) is accepted.
-    """
-    try:
-        text = path.read_text(encoding="utf-8-sig")
-    except UnicodeDecodeError:
-        text = path.read_text(encoding="latin-1")
-    lines = text.splitlines()
-    body = [ln for ln in lines if ln.strip() and not ln.lstrip().startswith("#")]
-    if not body:
-        raise InputError(f"{path}: empty file (no header and no rows)")
-    head = body[0]
-    delim = max((",", "\t", ";"), key=head.count)
-    if head.count(delim) == 0:
-        delim = ","
-    reader = csv.reader(lines, delimiter=delim)
-    header: list[str] | None = None
-    rows: list[list[str]] = []
-    where: list[str] = []
-    for row in reader:
-        if not row or not "".join(row).strip() or row[0].lstrip().startswith("#"):
-            continue
-        if header is None:
-            header = [h.strip() for h in row]
-            continue
-        if len(row) != len(header):
-            raise InputError(f"{path}: line {reader.line_num}: {len(row)} fields, the header "
-                             f"has {len(header)}")
-        rows.append(row)
-        where.append(f"line {reader.line_num}")
-    assert header is not None
-    if not rows:
-        raise InputError(f"{path}: no data rows after the header")
-    dup = {h for h in header if header.count(h) > 1}
-    if dup:
-        raise InputError(f"{path}: duplicate column name(s) {sorted(dup)}")
-    cols = {h: [r[j] for r in rows] for j, h in enumerate(header)}
-    return Table(path, cols, where, extra={"decimal_comma": delim != ","})
+__all__ = ["ALIASES", "Table", "build_traverse", "lonlat_to_site", "norm", "read_csv"]
 
 
 # -- interpretation ------------------------------------------------------------------------------
-def _crs(crs: str | None, path: Path) -> pyproj.CRS | None:
-    if crs is None:
-        return None
-    try:
-        return pyproj.CRS.from_user_input(crs)
-    except pyproj.exceptions.CRSError as exc:
-        raise InputError(f"{path}: cannot understand the CRS {crs!r}: {exc}") from None
-
-
-def _is_earth_default(c: pyproj.CRS) -> bool:
-    """True for WGS 84-like geographic CRSs: what GeoJSON/KML imply when they say nothing."""
-    e = c.ellipsoid
-    return c.is_geographic and e is not None and abs(e.semi_major_metre - 6378137.0) < 1000.0
+def _crs(crs: str | None, path: Path, body: Body = MARS) -> pyproj.CRS | None:
+    """``--crs`` under the CRS policy (None when not given)."""
+    return resolve_crs(str(path), body=body, user=crs)
 
 
 def lonlat_to_site(
     lon: FloatArray, lat: FloatArray, site: SiteFrame, src: pyproj.CRS | None
 ) -> tuple[FloatArray, FloatArray]:
     """Geographic degrees (in ``src``, default the body's) -> site metres."""
-    if src is None or _is_earth_default(src) or src.equals(site.body.crs):
+    if src is None or src.equals(site.body.crs):
         x, y = site.from_lonlat(lon, lat)
         return np.asarray(x, float), np.asarray(y, float)
     t = pyproj.Transformer.from_crs(src, site.crs, always_xy=True)
@@ -196,6 +55,42 @@ def to_lonlat(
     t = pyproj.Transformer.from_crs(src, body_crs, always_xy=True)
     lon, lat = t.transform(float(a[0]), float(b[0]))
     return float(lon), float(lat)
+
+
+DISAGREE_M = 5.0
+"""Geometry and coordinate columns further apart than this (metres, anywhere) are reported."""
+
+POSITION_SOURCES = ("auto", "geometry", "columns")
+
+
+def body_lonlat(a: FloatArray, b: FloatArray, src: pyproj.CRS | None,
+                body: Body) -> tuple[FloatArray, FloatArray]:
+    """Coordinates in ``src`` (None: the body's lon/lat) as the body's lon/lat degrees."""
+    if src is None or src.equals(body.crs):
+        return np.asarray(a, float), np.asarray(b, float)
+    t = pyproj.Transformer.from_crs(src, body.crs, always_xy=True)
+    lon, lat = t.transform(a, b)
+    return np.asarray(lon, float), np.asarray(lat, float)
+
+
+def compare_positions(
+    path: Path, geom: tuple[FloatArray, FloatArray], cols: tuple[FloatArray, FloatArray],
+    body: Body, *, columns: str, used: str, why: str,
+) -> str | None:
+    """A note when a file's geometry and its coordinate columns (both body lon/lat) disagree
+    by more than :data:`DISAGREE_M` anywhere: how much, which was used and why, and the flag
+    that picks the other.  None when they agree."""
+    ok = np.isfinite(geom[0]) & np.isfinite(geom[1]) & np.isfinite(cols[0]) & np.isfinite(cols[1])
+    if not ok.any():
+        return None
+    d = body.distance(geom[0][ok], geom[1][ok], cols[0][ok], cols[1][ok])
+    if float(d.max()) <= DISAGREE_M:
+        return None
+    other = "--use-columns" if used == "geometry" else "--use-geometry"
+    return (f"{path}: the features' geometry and the {columns} columns disagree by "
+            f"{float(np.median(d)):.0f} m (median; {float(d.max()):.0f} m at most, "
+            f"{float(d[0]):.0f} m at the first row); used the {used} ({why}); pass {other} "
+            "for the other")
 
 
 def _check_finite(path: Path, where: Sequence[str], *arrays: FloatArray) -> None:
@@ -222,13 +117,20 @@ def check_table(t: Table, convention: str) -> None:
 
 
 def build_traverse(
-    t: Table, *, site: SiteFrame | None, crs: str | None, convention: str
+    t: Table, *, site: SiteFrame | None, crs: str | None, convention: str,
+    positions: str = "auto", notes: list[str] | None = None,
 ) -> tuple[Traverse, SiteFrame]:
-    """Interpret a generic table or vector layer; see :func:`rovermap.traverse.read_traverse`."""
+    """Interpret a generic table or vector layer; see :func:`rovermap.traverse.read_traverse`.
+
+    A vector layer with lon/lat columns beside its geometry is checked
+    (:func:`compare_positions`); ``positions`` ``"columns"`` reads the columns instead of the
+    geometry (``"auto"``/``"geometry"``: the geometry, the file's own positions).
+    """
     path = t.path
     check_table(t, convention)
-    user_crs = _crs(crs, path)
-    body_crs = (site.body if site else MARS).crs
+    body = site.body if site else MARS
+    user_crs = _crs(crs, path, body)
+    body_crs = body.crs
     used: set[str] = set()
 
     def col(key: str) -> str | None:
@@ -244,10 +146,23 @@ def build_traverse(
     kind: str
     if t.geom is not None:
         a, b = t.geom[:, 0], t.geom[:, 1]
-        src = user_crs or (pyproj.CRS(t.geom_crs) if t.geom_crs else None)
+        src = resolve_crs(str(path), body=body, user=crs, stated=t.geom_crs,
+                          implied=bool(t.extra.get("crs_implied")))
         kind = "projected" if (src is not None and src.is_projected) else "geographic"
         if t.geom_z is not None and np.isfinite(t.geom_z).any():
             z_up = t.geom_z
+        if clon and clat:
+            glon, glat = body_lonlat(a, b, src if kind == "projected" else None, body)
+            qlon = t.numbers(clon, required=False)
+            qlat = t.numbers(clat, required=False)
+            pick = "columns" if positions == "columns" else "geometry"
+            note = compare_positions(
+                path, (glon, glat), (qlon, qlat), body, columns=f"{clon}/{clat}", used=pick,
+                why="asked for" if positions != "auto" else "a feature's geometry is its position")
+            if note and notes is not None:
+                notes.append(note)
+            if pick == "columns":
+                a, b, src, kind = qlon, qlat, None, "geographic"
     else:
         if user_crs is not None and user_crs.is_geographic:
             pair = (clon, clat) if clon and clat else (cx, cy) if cx and cy else None
@@ -286,7 +201,8 @@ def build_traverse(
     elif kind == "projected":
         x, y = site.from_projected(a, b, src)
     else:
-        x, y = np.asarray(a, float), np.asarray(b, float)
+        placed = site.place_ground((0.0, 0.0), np.column_stack([a, b]))
+        x, y = placed[:, 0], placed[:, 1]
 
     if z_up is None:
         if cz is not None:
@@ -301,7 +217,7 @@ def build_traverse(
     for k in ("sol", "site", "drive", "end_sol"):
         col(k)
     keep = [c for c in t.cols if c not in used]
-    props = [{c: v for c in keep if (v := _jsonable(t.cols[c][i])) is not None}
+    props = [{c: v for c in keep if (v := jsonable(t.cols[c][i])) is not None}
              for i in range(len(t))]
     trav = Traverse.from_xy(
         np.column_stack([x, y]), sol=t.ints("sol", -1), site=t.ints("site", -1),
@@ -309,15 +225,3 @@ def build_traverse(
         props=props if any(props) else None,
     )
     return trav, site
-
-
-def _jsonable(v: Any) -> Any:
-    if isinstance(v, (np.integer,)):
-        return int(v)
-    if isinstance(v, (np.floating,)):
-        return None if not np.isfinite(v) else float(v)
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    if isinstance(v, (str, int, float, bool)) or v is None:
-        return v
-    return str(v)

@@ -5,11 +5,15 @@ to the previous row's position, as where consecutive line records meet, is dropp
 properties become columns, matched as in :mod:`.tables`.  Coordinates are read in the CRS the
 file carries (a shapefile's ``.prj``, a GeoPackage's SRS); GeoJSON and KML can only say
 "WGS 84", which on Mars means "lon/lat degrees", so they are read as lon/lat on the site's body.
-``--crs`` overrides the file's CRS.
+``--crs`` overrides the file's CRS.  Shapefiles/GeoPackages of the Analyst's Notebook table
+carry positions in their attributes (one row per feature); the features' own last vertices are
+kept (``Table.extra["feature_xy"]``) to check them against the columns
+(:func:`rovermap.traverse.tables.compare_positions`).
 """
 
 from __future__ import annotations
 
+import json
 import warnings
 from pathlib import Path
 from typing import Any
@@ -18,8 +22,9 @@ import numpy as np
 import pyogrio
 import shapely
 
+from ..body import is_geojson_default
 from ..errors import InputError
-from .tables import Table, norm
+from ..tables import Table, jsonable, norm
 
 MER_REQUIRED = ("site", "drive", "rawx", "rawy", "correctedx", "correctedy")
 
@@ -42,15 +47,16 @@ def read_vector(path: Path, fmt: str) -> Table:
     keep = [j for j, f in enumerate(names) if not (fmt == "kml" and f in KML_STANDARD)]
     names = [names[j] for j in keep]
     values = [values[j] for j in keep]
-    n = 0 if wkb is None else len(wkb)
-    if n == 0:
+    if wkb is None or len(wkb) == 0:
         raise InputError(f"{path}: no features")
+    n = len(wkb)
     geoms = shapely.from_wkb(wkb)
     cols: dict[str, list[Any]] = {name: [] for name in names}
     where: list[str] = []
     xy: list[tuple[float, float]] = []
     zs: list[float] = []
     per_feature = {norm(c) for c in names} >= set(MER_REQUIRED)  # attributes carry positions
+    ends: list[tuple[float, float]] = []
     for i in range(n):
         g = geoms[i]
         label = f"feature {i + 1}"
@@ -58,6 +64,10 @@ def read_vector(path: Path, fmt: str) -> Table:
             where.append(label)
             for j, name in enumerate(names):
                 cols[name].append(_py(values[j][i]))
+            # the feature's own position (its last vertex), to compare with the columns
+            c = None if g is None or g.is_empty else shapely.get_coordinates(g)
+            ends.append((np.nan, np.nan) if c is None or not len(c) else
+                        (float(c[-1][0]), float(c[-1][1])))
             continue
         if g is None or g.is_empty:
             raise InputError(f"{path}: {label}: no geometry")
@@ -79,16 +89,34 @@ def read_vector(path: Path, fmt: str) -> Table:
             where.append(label if len(rows) == 1 else f"{label} vertex {k + 1}")
             for j, name in enumerate(names):
                 cols[name].append(_py(values[j][i]))
+    extra: dict[str, Any] = {"crs_implied": implied_crs(path, fmt)}
     if per_feature:
-        return Table(path, cols, where, geom_crs=meta.get("crs"), kind=fmt)
+        extra["feature_xy"] = np.asarray(ends, dtype=np.float64).reshape(-1, 2)
+        return Table(path, cols, where, geom_crs=meta.get("crs"), kind=fmt, extra=extra)
     arr = np.asarray(xy, dtype=np.float64)
     z = np.asarray(zs, dtype=np.float64)
     crs = meta.get("crs")
     return Table(path, cols, where, geom=arr, geom_z=z if np.isfinite(z).any() else None,
-                 geom_crs=crs, kind=fmt)
+                 geom_crs=crs, kind=fmt, extra=extra)
+
+
+def implied_crs(path: Path, fmt: str) -> bool:
+    """True when the format only implies its CRS (see :func:`rovermap.body.resolve_crs`): KML
+    always, GeoJSON without a ``crs`` member or with one naming the default (CRS84)."""
+    if fmt == "kml":
+        return True
+    if fmt != "geojson":
+        return False
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8-sig"))
+    except (ValueError, UnicodeDecodeError):
+        return True
+    member = doc.get("crs") if isinstance(doc, dict) else None
+    if not isinstance(member, dict):
+        return True
+    name = (member.get("properties") or {}).get("name")
+    return isinstance(name, str) and is_geojson_default(name)
 
 
 def _py(v: Any) -> Any:
-    if isinstance(v, np.generic):
-        return v.item()
-    return v
+    return jsonable(v)

@@ -65,10 +65,11 @@ export class QueryTool {
   }
 
   /**
-   * @param {any} r  The `/api/query` answer.
+   * @param {import('../api/types.js').QueryAnswer} r  The `/api/query` answer.
    */
   show(r) {
-    const [lon, lat] = r.lon != null ? [r.lon, r.lat] : siteToLonLat(this.frame, r.x, r.y);
+    const [lon, lat] = r.lon != null && r.lat != null ? [r.lon, r.lat]
+      : siteToLonLat(this.frame, r.x, r.y);
     const rows = [
       line('Site', formatSite(r.x, r.y), 'q-site'),
       line('Lat/lon', formatLonLat(lon, lat), 'q-lonlat'),

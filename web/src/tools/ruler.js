@@ -1,15 +1,17 @@
 /**
  * @module tools/ruler
  * The ruler tool (paper II): click two points to see their positions (site metres and lon/lat),
- * the distance between them and the bearing from the first to the second (degrees clockwise
- * from north).  A third click starts a new measurement.
+ * the ground distance between them on the body's sphere (haversine with the body's radius from
+ * `GET /api/site`, as pyproj's Geod on the server: true at every latitude, where site metres
+ * are not) and the bearing from the first to the second (degrees clockwise from true north,
+ * along the great circle).  A third click starts a new measurement.
  */
 import Feature from 'ol/Feature.js';
 import Point from 'ol/geom/Point.js';
 import LineString from 'ol/geom/LineString.js';
 import { siteToLonLat } from '../coords.js';
 import { formatSite, formatLonLat, formatDistance, formatBearing } from '../format.js';
-import { distance, bearing } from '../geometry.js';
+import { haversine, geoBearing } from '../geometry.js';
 import { marksLayer } from './markers.js';
 import { line } from './query.js';
 
@@ -73,9 +75,10 @@ export class RulerTool {
         `r-p${i + 1}`);
     });
     if (this.points.length === 2) {
-      const [a, b] = this.points;
-      rows.push(line('Distance', formatDistance(distance(a, b)), 'r-distance'));
-      rows.push(line('Bearing', formatBearing(bearing(a, b)), 'r-bearing'));
+      const [a, b] = this.points.map((p) => siteToLonLat(this.frame, p[0], p[1]));
+      rows.push(line('Distance', formatDistance(haversine(a[0], a[1], b[0], b[1],
+        this.frame.radius)), 'r-distance'));
+      rows.push(line('Bearing', formatBearing(geoBearing(a[0], a[1], b[0], b[1])), 'r-bearing'));
       this.panel.dataset.state = 'done';
     } else {
       rows.push(line('Ruler', 'click the second point'));

@@ -83,7 +83,7 @@ export class Toolbar {
       tool.activate();
       this.tools.get(tool.id)?.button.setAttribute('aria-pressed', 'true');
     }
-    this.map.getTargetElement().classList.toggle('rm-tool-active', !!tool);
+    this.map.getTargetElement()?.classList.toggle('rm-tool-active', !!tool);
   }
 
   /**

@@ -1,0 +1,1 @@
+"""Storage beyond the project repository: accounts (:mod:`.accounts`)."""

@@ -1,0 +1,150 @@
+"""Accounts, roles, sessions and API tokens, stored in the project database.
+
+Passwords are hashed with argon2id (argon2-cffi's defaults: RFC 9106 low-memory profile);
+sessions and tokens are 256-bit random secrets of which only the SHA-256 is stored (a fast
+hash is right for a secret with that much entropy; a stolen database yields no usable secret).
+
+Roles are ordered: a ``viewer`` reads, an ``editor`` also corrects (move, reset, undo, redo),
+an ``admin`` also restores, manages layers and accounts.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import secrets
+import time
+from dataclasses import dataclass
+from typing import Literal
+
+from argon2 import PasswordHasher
+from argon2.exceptions import InvalidHashError, VerificationError
+
+from ..corrections import check_user
+from ..errors import InputError, NotFoundError
+from ..project import Project
+
+Role = Literal["viewer", "editor", "admin"]
+ROLES: tuple[Role, ...] = ("viewer", "editor", "admin")
+SESSION_SECONDS = 12 * 3600
+
+_hasher = PasswordHasher()
+_DUMMY = _hasher.hash("not a password")
+
+
+@dataclass(frozen=True)
+class Account:
+    name: str
+    role: Role
+
+    def may(self, role: Role) -> bool:
+        """Whether this account has ``role`` or a higher one.
+
+        Examples
+        --------
+        >>> Account("ann", "editor").may("viewer"), Account("ann", "editor").may("admin")
+        (True, False)
+        """
+        return ROLES.index(self.role) >= ROLES.index(role)
+
+
+def _role(role: str) -> Role:
+    for r in ROLES:
+        if r == role:
+            return r
+    raise InputError(f"unknown role {role!r} (viewer, editor or admin)")
+
+
+def _digest(secret: str) -> str:
+    return hashlib.sha256(secret.encode()).hexdigest()
+
+
+def has_accounts(project: Project) -> bool:
+    return project.db.execute("SELECT 1 FROM users LIMIT 1").fetchone() is not None
+
+
+def add_user(project: Project, name: str, role: str, password: str) -> Account:
+    """Create an account; :class:`InputError` if the name is taken."""
+    name = check_user(name)
+    r = _role(role)
+    if len(password) < 8:
+        raise InputError("the password must have at least 8 characters")
+    h = _hasher.hash(password)
+    with project.transaction() as db:
+        if db.execute("SELECT 1 FROM users WHERE name = ?", (name,)).fetchone():
+            raise InputError(f"there is already an account {name!r}")
+        db.execute("INSERT INTO users (name, role, password_hash) VALUES (?, ?, ?)",
+                   (name, r, h))
+    return Account(name, r)
+
+
+def users(project: Project) -> list[dict[str, str]]:
+    rows = project.db.execute("SELECT name, role, created FROM users ORDER BY name")
+    return [{"name": n, "role": r, "created": c} for n, r, c in rows]
+
+
+def remove_user(project: Project, name: str) -> None:
+    """Delete an account with its sessions and tokens (events keep naming it)."""
+    with project.transaction() as db:
+        if db.execute("DELETE FROM users WHERE name = ?", (name,)).rowcount == 0:
+            raise NotFoundError(f"no account {name!r}")
+
+
+def set_password(project: Project, name: str, password: str) -> None:
+    """Change a password; every session of the account ends (its tokens stay)."""
+    if len(password) < 8:
+        raise InputError("the password must have at least 8 characters")
+    h = _hasher.hash(password)
+    with project.transaction() as db:
+        if db.execute("UPDATE users SET password_hash = ? WHERE name = ?",
+                      (h, name)).rowcount == 0:
+            raise NotFoundError(f"no account {name!r}")
+        db.execute("DELETE FROM credentials WHERE \"user\" = ? AND kind = 'session'", (name,))
+
+
+def verify(project: Project, name: str, password: str) -> Account | None:
+    """The account if ``password`` is right, else None (same work for an unknown name)."""
+    row = project.db.execute("SELECT role, password_hash FROM users WHERE name = ?",
+                             (name,)).fetchone()
+    try:
+        _hasher.verify(_DUMMY if row is None else row[1], password)
+    except (VerificationError, InvalidHashError):
+        return None
+    return None if row is None else Account(name, _role(row[0]))
+
+
+def _issue(project: Project, name: str, kind: str, expires: float | None) -> str:
+    secret = secrets.token_urlsafe(32)
+    with project.transaction() as db:
+        if db.execute("SELECT 1 FROM users WHERE name = ?", (name,)).fetchone() is None:
+            raise NotFoundError(f"no account {name!r}")
+        db.execute("INSERT INTO credentials (hash, \"user\", kind, expires) VALUES (?, ?, ?, ?)",
+                   (_digest(secret), name, kind, expires))
+    return secret
+
+
+def new_session(project: Project, name: str, seconds: float = SESSION_SECONDS) -> str:
+    """A session secret for the cookie (stored hashed, expires after ``seconds``)."""
+    return _issue(project, name, "session", time.time() + seconds)
+
+
+def new_token(project: Project, name: str) -> str:
+    """An API token for scripts (``Authorization: Bearer``); shown once, stored hashed."""
+    return _issue(project, name, "token", None)
+
+
+def lookup(project: Project, secret: str) -> Account | None:
+    """The account a session or token belongs to, or None (unknown or expired)."""
+    row = project.db.execute(
+        "SELECT u.name, u.role, c.expires FROM credentials c JOIN users u ON u.name = c.\"user\" "
+        "WHERE c.hash = ?", (_digest(secret),)).fetchone()
+    if row is None or (row[2] is not None and row[2] < time.time()):
+        return None
+    return Account(row[0], _role(row[1]))
+
+
+def end_session(project: Project, secret: str) -> None:
+    with project.transaction() as db:
+        db.execute("DELETE FROM credentials WHERE hash = ? AND kind = 'session'",
+                   (_digest(secret),))
+        db.execute("DELETE FROM credentials WHERE kind = 'session' AND expires < ?",
+                   (time.time(),))

@@ -1,0 +1,152 @@
+"""The read + tile pipeline (rovermap.pyramid.stream): JPEG 2000 streamed into libvips gives the
+same pyramid as the same pixels read by libvips from a GeoTIFF, and its windows stay bounded."""
+
+from __future__ import annotations
+
+import itertools
+import warnings
+from pathlib import Path
+
+import numpy as np
+import numpy.typing as npt
+import pytest
+import rasterio
+from PIL import Image
+
+from rovermap.body import MARS, equirectangular_crs
+from rovermap.pyramid import PyramidOptions, build_pyramid
+from rovermap.pyramid.stream import STRIP_BYTES, plan_windows
+from rovermap.raster import north_up
+
+W, H = 700, 600
+
+
+def _pixels(dtype: str) -> npt.NDArray[np.generic]:
+    """A textured image; 16-bit: ~3% of pixels at each stretch limit (500, 4001), so the
+    0.5/99.5 percentiles are the same whichever pixels a stretch samples."""
+    rng = np.random.default_rng(7)
+    yy, xx = np.mgrid[0:H, 0:W]
+    base = 0.5 + 0.25 * np.sin(xx / 23.0) * np.cos(yy / 17.0) + 0.2 * rng.random((H, W))
+    if dtype == "uint8":
+        out: npt.NDArray[np.generic] = np.clip(base * 255, 0, 255).astype(np.uint8)
+        return out
+    a: npt.NDArray[np.generic] = (1000 + 2000 * np.clip(base, 0, 1)).astype(np.uint16)
+    u = rng.random((H, W))
+    a[u < 0.03] = 500
+    a[u > 0.97] = 4001
+    return a
+
+
+def _write(path: Path, a: npt.NDArray[np.generic], driver: str, **co: object) -> Path:
+    profile = {"driver": driver, "width": W, "height": H, "count": 1, "dtype": str(a.dtype),
+               "crs": equirectangular_crs(MARS, 0.0).to_wkt(),
+               "transform": north_up(8_142_406.0, -276_455.0, 0.25)}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        with rasterio.open(path, "w", **profile, **co) as ds:
+            ds.write(a, 1)
+    return path
+
+
+def _tiles(root: Path, ext: str = "png") -> dict[str, npt.NDArray[np.uint8]]:
+    return {str(p.relative_to(root)): np.asarray(Image.open(p))
+            for p in sorted(root.rglob(f"*.{ext}"))}
+
+
+@pytest.mark.parametrize("dtype", ["uint8", "uint16"])
+def test_jp2_pyramid_equals_geotiff_pyramid(tmp_path: Path, dtype: str) -> None:
+    a = _pixels(dtype)
+    tif = _write(tmp_path / "src.tif", a, "GTiff", tiled=True, blockxsize=256, blockysize=256)
+    lossless = {"QUALITY": 100, "REVERSIBLE": "YES"}
+    jp2s = {"tiled": _write(tmp_path / "tiled.jp2", a, "JP2OpenJPEG", BLOCKXSIZE=256,
+                            BLOCKYSIZE=256, **lossless),
+            "untiled": _write(tmp_path / "untiled.jp2", a, "JP2OpenJPEG", BLOCKXSIZE=W,
+                              BLOCKYSIZE=H, **lossless)}
+    opts = PyramidOptions(fmt="png", progress=False)
+    ref_info = build_pyramid(tif, tmp_path / "out-tif", opts)
+    ref = _tiles(tmp_path / "out-tif")
+    assert len(ref) > 5
+    for name, jp2 in jp2s.items():
+        info = build_pyramid(jp2, tmp_path / f"out-{name}", opts)
+        got = _tiles(tmp_path / f"out-{name}")
+        assert got.keys() == ref.keys(), name
+        for k in ref:
+            assert got[k].shape == ref[k].shape, (name, k)
+            assert np.array_equal(got[k], ref[k]), (name, k)
+        for key in ("width", "height", "max_zoom", "extent", "bands", "stretch"):
+            assert info.get(key) == ref_info.get(key), (name, key)
+        assert not any(p.name.startswith("_") for p in (tmp_path / f"out-{name}").iterdir())
+
+
+def test_windows_cover_the_image_on_block_boundaries() -> None:
+    for width, height, bh, bpp in [(60763, 129774, 1024, 2), (21600, 46000, 1024, 1),
+                                   (5000, 3001, 256, 4), (777, 5, 1, 1), (100, 100, 4096, 1)]:
+        wins = plan_windows(width, height, bh, bpp)
+        assert wins[0][0] == 0 and sum(n for _, n in wins) == height
+        assert all(a + n == b for (a, n), (b, _) in itertools.pairwise(wins))
+        assert all(r0 % min(bh, height) == 0 for r0, _ in wins)
+        # decoded bytes per window: the budget or one block row, whatever the height
+        biggest = max(n for _, n in wins) * width * bpp
+        assert biggest <= max(STRIP_BYTES, min(bh, height) * width * bpp)
+
+
+def test_window_size_does_not_grow_with_height() -> None:
+    sizes = {max(n for _, n in plan_windows(21600, h, 1024, 1)) for h in (50_000, 500_000)}
+    assert len(sizes) == 1
+
+
+@pytest.mark.parametrize("style", ["hillshade", "colour"])
+def test_dem_strips_equal_the_rendered_tiff(tmp_path: Path, style: str) -> None:
+    from rovermap.pyramid.render import DEM_NODATA, _render_dem
+    from rovermap.pyramid.stream import dem_strips
+
+    yy, xx = np.mgrid[0:H, 0:W]
+    z = (50 * np.sin(xx / 40.0) + 30 * np.cos(yy / 25.0)).astype(np.float32)
+    z[100:180, 200:260] = DEM_NODATA
+    dem = _write(tmp_path / "dem.tif", z, "GTiff", nodata=DEM_NODATA)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", rasterio.errors.NotGeoreferencedWarning)
+        _render_dem(dem, tmp_path / "r.tif", style, -80.0, 80.0, 0.25, False)
+        with rasterio.open(tmp_path / "r.tif") as ds:
+            ref = np.moveaxis(ds.read(), 0, -1)
+    got = np.concatenate(list(dem_strips(dem, style, -80.0, 80.0, 0.25)))
+    assert np.array_equal(got, ref)
+
+
+
+def _pds3(path: Path, a: npt.NDArray[np.generic]) -> Path:
+    """An attached-label PDS3 IMG (MSB samples, one line per record), GDAL's PDS driver."""
+    rec = W * a.dtype.itemsize
+    res, west, north = 0.25, 8_142_406.0, -276_455.0
+    lines = ["PDS_VERSION_ID = PDS3", "RECORD_TYPE = FIXED_LENGTH", f"RECORD_BYTES = {rec}",
+             f"FILE_RECORDS = {H + 2}", "LABEL_RECORDS = 2", "^IMAGE = 3", "OBJECT = IMAGE",
+             f"  LINES = {H}", f"  LINE_SAMPLES = {W}", "  BANDS = 1",
+             "  SAMPLE_TYPE = MSB_UNSIGNED_INTEGER", f"  SAMPLE_BITS = {8 * a.dtype.itemsize}",
+             "END_OBJECT = IMAGE", "OBJECT = IMAGE_MAP_PROJECTION",
+             '  MAP_PROJECTION_TYPE = "EQUIRECTANGULAR"', "  A_AXIS_RADIUS = 3396.19 <KM>",
+             "  B_AXIS_RADIUS = 3396.19 <KM>", "  C_AXIS_RADIUS = 3396.19 <KM>",
+             "  CENTER_LATITUDE = 0.0 <DEG>", "  CENTER_LONGITUDE = 0.0 <DEG>",
+             f"  LINE_PROJECTION_OFFSET = {north / res} <PIXEL>",
+             f"  SAMPLE_PROJECTION_OFFSET = {-west / res} <PIXEL>",
+             f"  MAP_SCALE = {res} <METERS/PIXEL>", "END_OBJECT = IMAGE_MAP_PROJECTION", "END"]
+    label = ("\r\n".join(lines) + "\r\n").encode("ascii")
+    assert len(label) <= 2 * rec
+    path.write_bytes(label.ljust(2 * rec, b" ") + a.astype(a.dtype.newbyteorder(">")).tobytes())
+    return path
+
+
+@pytest.mark.parametrize(("dtype", "fmt"), [("uint8", "png"), ("uint16", "png"),
+                                            ("uint8", "jpeg")])
+def test_pds3_img_pyramid_equals_geotiff_pyramid(tmp_path: Path, dtype: str, fmt: str) -> None:
+    a = _pixels(dtype)
+    a[:40, :90] = 0  # GDAL's PDS driver reads 0 as nodata: a transparent (JPEG: black) corner
+    tif = _write(tmp_path / "src.tif", a, "GTiff", tiled=True, blockxsize=256, blockysize=256,
+                 nodata=0)
+    img = _pds3(tmp_path / "src.IMG", a)
+    opts = PyramidOptions(fmt=fmt, progress=False)  # type: ignore[arg-type]
+    build_pyramid(tif, tmp_path / "out-tif", opts)
+    build_pyramid(img, tmp_path / "out-img", opts)
+    ext = "png" if fmt == "png" else "jpg"
+    ref, got = _tiles(tmp_path / "out-tif", ext), _tiles(tmp_path / "out-img", ext)
+    assert got.keys() == ref.keys() and len(ref) > 5
+    assert all(np.array_equal(got[k], ref[k]) for k in ref)
