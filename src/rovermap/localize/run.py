@@ -40,6 +40,7 @@ from scipy import ndimage
 
 from ..body import SiteFrame
 from ..errors import InputError, NotFoundError
+from ..jobs import run_jobs
 from ..project import bump_counter
 from .register import ACCEPT, Registration, Window, register
 
@@ -254,9 +255,7 @@ every store, accept and reject, so servers tell their pages (``/api/site``, the 
 
 def proposals_version(project: Any) -> int:
     """The current :data:`PROPOSALS_VERSION` (0 before the first proposal)."""
-    row = project.db.execute("SELECT value FROM meta WHERE key = ?",
-                             (PROPOSALS_VERSION,)).fetchone()
-    return 0 if row is None else int(row[0])
+    return int(project.versions()[PROPOSALS_VERSION])
 
 
 def store(project: Any, prop: dict[str, Any]) -> None:
@@ -458,33 +457,14 @@ def _run(project: Any, jobs: list[tuple[int, dict[str, Any]]], scheduler: str | 
     from ..errors import RovermapError
 
     root = str(Path(project.root).resolve())
-    if workers <= 0 and not scheduler:
-        for p, kw in jobs:
-            try:
-                handle(localize_location(root, p, **kw))
-            except RovermapError as exc:
-                failed.append((p, str(exc)))
-            bar.update(1)
-        return
-    from distributed import as_completed
 
-    from ..navcam.batch import _client
+    def collect(p: int, get: Callable[[], Any]) -> None:
+        try:
+            handle(get())
+        except RovermapError as exc:
+            failed.append((p, str(exc)))
 
-    client, cluster = _client(scheduler, max(1, workers))
-    try:
-        futs = {client.submit(localize_location, root, p, **kw, pure=False,
-                              key=f"localize-{p}-{i}"): p for i, (p, kw) in enumerate(jobs)}
-        for fut in as_completed(futs):
-            p = futs[fut]
-            try:
-                handle(fut.result())
-            except RovermapError as exc:
-                failed.append((p, str(exc)))
-            fut.release()
-            bar.update(1)
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+    run_jobs(localize_location, [(p, (root, p), kw) for p, kw in jobs], collect,
+             name=lambda p: f"localize-{p}", scheduler=scheduler, workers=workers, bar=bar)
 
 

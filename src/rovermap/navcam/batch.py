@@ -38,9 +38,8 @@ file fails its location only, with its name and reason.
 from __future__ import annotations
 
 import json
-import logging
 import re
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -48,11 +47,10 @@ from typing import TYPE_CHECKING, Any
 from tqdm import tqdm
 
 from ..errors import InputError, InputNotFoundError, NotFoundError, RovermapError
+from ..jobs import run_jobs
 from .products import build_location, is_done, location_position, mosaic_id, register
 
 if TYPE_CHECKING:
-    from distributed import Client, LocalCluster
-
     from ..models import Traverse
     from ..project import Project
 
@@ -309,16 +307,6 @@ def plan_batch(
     return groups, failed
 
 
-def _client(scheduler: str | None, workers: int) -> tuple[Client, LocalCluster | None]:
-    from distributed import Client, LocalCluster
-
-    if scheduler:
-        return Client(scheduler, timeout="30s"), None
-    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                           dashboard_address=None, silence_logs=logging.ERROR)
-    return Client(cluster), cluster
-
-
 def _built_from_others(root: Path, point: int, files: Sequence[Path]) -> bool:
     """True when location ``point`` was built from other files than ``files`` (other paths;
     the same files changed since are rebuilt without ``--force``)."""
@@ -380,20 +368,20 @@ def run_batch(
         jobs.append((point, [str(d.path) for d in dss], kw))
     bar = tqdm(total=len(jobs), desc="navcam locations", unit="loc", disable=not progress)
     try:
-        if workers <= 0 and not scheduler:
-            for point, files, kw in jobs:
-                _collect(project, res, point, files, lambda p=point, f=files, k=kw:
-                         build_location(project.root, p, f, **k))
-                bar.update(1)
-        else:
-            _run_dask(project, res, jobs, scheduler, workers, bar)
+        root = str(Path(project.root).resolve())
+        run_jobs(build_location, [((point, tuple(files)), (root, point, files), kw)
+                                  for point, files, kw in jobs],
+                 lambda tag, get: _collect(project, res, tag[0], list(tag[1]), get),
+                 name=lambda tag: f"navcam-{mosaic_id(tag[0])}", scheduler=scheduler,
+                 workers=workers, bar=bar)
     finally:
         bar.close()
     res.built.sort()
     return res
 
 
-def _collect(project: Project, res: BatchResult, point: int, files: list[str], get: Any) -> None:
+def _collect(project: Project, res: BatchResult, point: int, files: list[str],
+             get: Callable[[], Any]) -> None:
     try:
         prod = get()
         register(project, prod)
@@ -403,26 +391,3 @@ def _collect(project: Project, res: BatchResult, point: int, files: list[str], g
     except Exception as exc:  # a bug or an unforeseen library error: report, go on
         res.failed.append((f"location {point} ({files[0]}...)",
                            f"{type(exc).__name__}: {exc}"))
-
-
-def _run_dask(project: Project, res: BatchResult, jobs: list[tuple[int, list[str], dict[str, Any]]],
-              scheduler: str | None, workers: int, bar: Any) -> None:
-    from distributed import as_completed
-
-    client, cluster = _client(scheduler, max(1, workers))
-    try:
-        root = str(Path(project.root).resolve())
-        futs: dict[Any, tuple[int, list[str]]] = {}
-        for point, files, kw in jobs:
-            f = client.submit(build_location, root, point, files, **kw, pure=False,
-                              key=f"navcam-{mosaic_id(point)}-{len(futs)}")
-            futs[f] = (point, files)
-        for fut in as_completed(futs):
-            point, files = futs[fut]
-            _collect(project, res, point, files, fut.result)
-            fut.release()
-            bar.update(1)
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()

@@ -52,6 +52,7 @@ class SiteState:
         self._cache: tuple[np.ndarray, dict[int, tuple[float, float]], Any] | None = None
         self.listeners: set[asyncio.Queue[Any]] = set()
         self._overlay: Overlay | None = None
+        self._rotations: tuple[tuple[int, int], dict[str, float]] | None = None
 
     def overlay(self) -> Overlay:
         """This project's mosaic overlay (masks and cached plans, :mod:`rovermap.overlay.plan`),
@@ -75,13 +76,11 @@ class SiteState:
         traverse change."""
         v = self.versions()
         key = (v["version"], v["traverse_version"])
-        cached: tuple[tuple[int, int], dict[str, float]] | None = getattr(
-            self, "_rotations", None)
-        if cached is not None and cached[0] == key:
-            return cached[1]
-        rot = {str(k): round(r, 4) for k, r in sorted(mosaic_rotations(self.project).items())}
-        self._rotations = (key, rot)
-        return rot
+        if self._rotations is None or self._rotations[0] != key:
+            rot = {str(k): round(r, 4)
+                   for k, r in sorted(mosaic_rotations(self.project).items())}
+            self._rotations = (key, rot)
+        return self._rotations[1]
 
     def path(self) -> tuple[np.ndarray, dict[int, tuple[float, float]], Any, int]:
         """(corrected positions, anchors, traverse, version), recomputed only on change."""
