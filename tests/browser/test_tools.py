@@ -115,6 +115,11 @@ def test_layer_visibility_opacity_order(map_page, api):
     mp = map_page
     before = _layers(api)
     assert len(before) >= 2, "the test project needs two tile layers"
+    # the map's own layers are listed only when they have something to show
+    rows = mp.page.eval_on_selector_all("#layers li", "ls => ls.map(l => l.dataset.layer)")
+    has_ref = api.get("/api/traverse").json().get("reference") is not None
+    assert ("reference" in rows) is has_ref
+    assert {"traverse", "locations", "mosaics", "graticule"} <= set(rows)
     top = max(before.values(), key=lambda lay: lay["position"])
     row = mp.page.locator(f".rm-layer[data-layer='{top['id']}']")
     # visibility

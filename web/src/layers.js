@@ -25,6 +25,8 @@ import * as api from './api/client.js';
  * @property {(v: boolean) => void} setVisible
  * @property {() => number} getOpacity
  * @property {(v: number) => void} setOpacity
+ * @property {(key: string) => unknown} [get]  An `ol` layer's properties: a row is hidden
+ *   while its layer's `empty` property is true (no reference path, places or mosaics yet).
  */
 
 /**
@@ -151,6 +153,12 @@ export class LayerList {
         this.addOverlay({ id: String(l.get('id')), name: String(name ?? l.get('id')),
           layer: l });
       }
+      // a row appears or goes when its layer gets or loses content
+      l.on('propertychange', (e) => {
+        if (e.key === 'empty') {
+          this.render();
+        }
+      });
       const subs = /** @type {OverlayEntry[] | undefined} */ (l.get('sublayers'));
       for (const sub of subs ?? []) {
         this.addOverlay(sub);
@@ -217,7 +225,7 @@ export class LayerList {
       row.append(vis, name, op, up, down);
       el.append(row);
     });
-    for (const o of this.overlays) {
+    for (const o of this.overlays.filter((x) => !isEmpty(x))) {
       el.append(this.overlayRow_(o));
     }
   }
@@ -329,6 +337,15 @@ function button(text, title, className, disabled, onClick) {
   b.disabled = disabled;
   b.addEventListener('click', onClick);
   return b;
+}
+
+/**
+ * True when an overlay row's layer says it has nothing to show (its `empty` property).
+ * @param {OverlayEntry} o
+ * @returns {boolean}
+ */
+export function isEmpty(o) {
+  return o.layer.get?.('empty') === true;
 }
 
 /**

@@ -220,7 +220,7 @@ export class MosaicOverlay {
       render: (fs, /** @type {HTMLElement | null} */ target = null) =>
         /** @type {HTMLElement} */ (this.render_(fs, target)),
       zIndex: MOSAICS_Z, maxResolution: this.maxResolution,
-      properties: { id: 'mosaics', kind: 'mosaics' },
+      properties: { id: 'mosaics', kind: 'mosaics', empty: true },
     });
     map.addLayer(this.layer);
     // a moved view is "loading" until its frame is drawn (tests wait for the tiles it needs)
@@ -272,6 +272,7 @@ export class MosaicOverlay {
       next.set(m.point, { layer, grid, entry: m, rank, rotation: old ? old.rotation : 0 });
     });
     this.byPoint = next;
+    this.layer.set('empty', next.size === 0); // the layers panel lists it once it has some
     if (key !== this.listKey) {
       this.listKey = key;
       this.plans.clear();

@@ -120,6 +120,7 @@ export function placesLayer(places) {
     style: placeStyle,
     zIndex: PLACES_Z,
     declutter: true,
-    properties: { id: 'places', name: 'Place names', overlay: true },
+    properties: { id: 'places', name: 'Place names', overlay: true,
+      empty: features.length === 0 },
   });
 }

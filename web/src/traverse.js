@@ -130,7 +130,8 @@ export class TraverseView {
     } }]);
     // the imported reference path, below the traverse, hidden until there is one
     this.referencePath = new PathLayer({ zIndex: TRAVERSE_Z - 1,
-      properties: { id: 'reference', name: 'Reference path (imported)', overlay: true },
+      properties: { id: 'reference', name: 'Reference path (imported)', overlay: true,
+        empty: true },
       lineStyles: REFERENCE_STYLE });
     this.referenceLayer = this.referencePath.layer;
     this.referenceLayer.setVisible(false);
@@ -158,6 +159,7 @@ export class TraverseView {
     this.path.setPath(data.corrected, data.n, data.diamonds, Array.from(data.anchors.keys()));
     const ref = data.reference;
     this.referencePath.setPath(ref ?? new Float64Array(0), ref ? data.referenceN : 0);
+    this.referenceLayer.set('empty', !ref);
     if (first && ref) {
       this.referenceLayer.setVisible(true);
     }

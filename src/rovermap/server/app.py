@@ -488,17 +488,25 @@ def openapi(request: Request) -> JSONResponse:
 
 
 # -- export, mosaics, overlay -----------------------------------------------------------------
+#: ``GET /api/export`` flags, the same as ``rovermap export``'s options.
+EXPORT_FLAGS = ("original", "locations_only", "reference", "with_reference", "with_places",
+                "z_from_dem")
+
+
 def export(request: Request) -> Response:
+    """The traverse as a file download (:func:`rovermap.export.export_bytes`)."""
     fmt = request.query_params.get("format", "geojson")
     if fmt not in ("kml", "geojson", "gpkg", "csv"):
         raise InputError(f"unknown export format {fmt!r} (kml, geojson, gpkg or csv)")
-    original = request.query_params.get("original", "0") in ("1", "true", "yes")
+    q = request.query_params
+    flags = {name: schema.query_bool(q.get(name), name) for name in EXPORT_FLAGS}
     st = _state(request)
     pos, anchors, _, _ = st.path()
     from ..export import export_bytes
 
+    original = flags.pop("original")
     data, media, filename = export_bytes(st.project, fmt, positions=None if original else pos,
-                                         original=original, anchors=anchors)
+                                         original=original, anchors=anchors, **flags)
     return Response(data, media_type=media,
                     headers={"Content-Disposition": f'attachment; filename="{filename}"'})
 

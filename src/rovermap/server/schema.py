@@ -154,6 +154,22 @@ def query_int(raw: str | None, name: str) -> int:
     return -v if neg else v
 
 
+def query_bool(raw: str | None, name: str, default: bool = False) -> bool:
+    """A flag query parameter: ``1``/``true``/``yes`` or ``0``/``false``/``no`` (absent: default).
+
+    >>> query_bool("yes", "original"), query_bool(None, "original")
+    (True, False)
+    """
+    if raw is None:
+        return default
+    v = raw.strip().lower()
+    if v in ("1", "true", "yes"):
+        return True
+    if v in ("0", "false", "no", ""):
+        return False
+    raise InputError(f"query parameter {name} must be 1/true/yes or 0/false/no, got {raw!r}")
+
+
 def openapi() -> dict[str, Any]:
     """The request bodies as an OpenAPI 3.1 components section (JSON Schema from msgspec)."""
     (schemas, components) = msgspec.json.schema_components(
