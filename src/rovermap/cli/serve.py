@@ -19,13 +19,18 @@ from .options import handle_errors, main, open_project
 @click.option("--allowed-host", "allowed_hosts", multiple=True, metavar="NAME",
               help="A Host name clients may use besides the listen address and localhost "
                    "(repeatable; e.g. the name behind your proxy).")
+@click.option("--forwarded-allow-ips", default=None, metavar="IPS",
+              help="Proxies (comma-separated addresses or networks, '*' for any) whose "
+                   "X-Forwarded-Proto/-For headers are trusted, e.g. the nginx host of "
+                   "`rovermap deploy nginx` [default: $FORWARDED_ALLOW_IPS or 127.0.0.1].")
 @click.option("--db", "db", default=None, metavar="URL",
               help="Keep the corrections, layers and accounts in this PostgreSQL database "
                    "(postgresql://...; default: the project's own, see `rovermap db copy`).")
 @click.pass_context
 @handle_errors
 def serve(ctx: click.Context, host: str, port: int, workers: int,
-          allowed_hosts: tuple[str, ...], db: str | None) -> None:
+          allowed_hosts: tuple[str, ...], forwarded_allow_ips: str | None,
+          db: str | None) -> None:
     """Serve the map, the tiles and the API of the project folder.
 
     Without accounts (`rovermap users add`) it listens on this machine only and every edit is
@@ -37,4 +42,5 @@ def serve(ctx: click.Context, host: str, port: int, workers: int,
         os.environ["ROVERMAP_DB"] = db  # every worker opens the project on it
     project = open_project(ctx, create=False)
     project.close()
-    run(project.root, host, port, workers=workers, allowed_hosts=allowed_hosts)
+    run(project.root, host, port, workers=workers, allowed_hosts=allowed_hosts,
+        forwarded_allow_ips=forwarded_allow_ips)

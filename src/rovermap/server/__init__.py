@@ -16,11 +16,16 @@ def app_factory() -> object:
 
 
 def serve(data: Path, host: str = "127.0.0.1", port: int = 8000, *, workers: int = 1,
-          log_level: str = "warning", allowed_hosts: tuple[str, ...] = ()) -> None:
+          log_level: str = "warning", allowed_hosts: tuple[str, ...] = (),
+          forwarded_allow_ips: str | None = None) -> None:
     """Serve the project folder ``data`` until interrupted.
 
     Refuses (:class:`~.auth.ExposureError`) to listen beyond loopback when the project has no
     accounts; ``allowed_hosts`` are Host names accepted besides the bind address and localhost.
+    ``forwarded_allow_ips`` (comma-separated addresses or networks, ``*`` for any) are the
+    proxies whose ``X-Forwarded-Proto``/``-For`` are believed (uvicorn's default:
+    ``$FORWARDED_ALLOW_IPS`` or 127.0.0.1): behind them a request that came over https gets a
+    ``Secure`` session cookie and is checked against an ``https://`` Origin.
     """
     import uvicorn
 
@@ -38,9 +43,10 @@ def serve(data: Path, host: str = "127.0.0.1", port: int = 8000, *, workers: int
         os.environ["ROVERMAP_HOST"] = host
         os.environ["ROVERMAP_ALLOWED_HOSTS"] = ",".join(settings.allowed_hosts)
         uvicorn.run("rovermap.server:app_factory", factory=True, host=host, port=port,
-                    workers=workers, log_level=log_level, access_log=False)
+                    workers=workers, log_level=log_level, access_log=False,
+                    forwarded_allow_ips=forwarded_allow_ips)
         return
     from .app import create_app
 
     uvicorn.run(create_app(settings), host=host, port=port, log_level=log_level,
-                access_log=False)
+                access_log=False, forwarded_allow_ips=forwarded_allow_ips)
