@@ -118,3 +118,29 @@ def test_profile_along_a_line(url: str) -> None:
 def test_profile_bad_requests(url: str, query: str) -> None:
     r = httpx.get(f"{url}/api/profile?{query}")
     assert r.status_code in (400, 404) and "error" in r.json()
+
+
+def test_wmts_lists_the_heights_and_gdal_reads_them_back(url: str, dem: Path,
+                                                         tmp_path: Path) -> None:
+    """GDAL's WMTS driver copies the ``gale-heights`` layer at full resolution; decoded, it is
+    the DEM to the Terrarium step (1/256 m), with its hole kept as no data."""
+    import os
+    import shutil
+
+    wmts = f"{url}/wmts/1.0.0/WMTSCapabilities.xml"
+    assert "<ows:Identifier>gale-heights</ows:Identifier>" in httpx.get(wmts).text
+    exe = shutil.which("gdal_translate")
+    assert exe is not None, "gdal_translate is not installed: `make test` installs gdal-bin"
+    out = tmp_path / "heights.tif"
+    r = subprocess.run([exe, "-q", f"WMTS:{wmts},layer=gale-heights", str(out)],
+                       capture_output=True, text=True, timeout=120, cwd=tmp_path,
+                       env={**os.environ, "GDAL_DEFAULT_WMS_CACHE_PATH": str(tmp_path / "c")})
+    assert r.returncode == 0, r.stderr
+    with rasterio.open(dem) as a, rasterio.open(out) as b:
+        assert (b.width, b.height) == (W, H) and b.count == 4
+        assert b.transform.almost_equals(a.transform, precision=1e-6)
+        z = a.read(1)
+        got = terrarium_decode(np.moveaxis(b.read(), 0, -1))
+    hole = z == -32767.0
+    assert np.isnan(got[hole]).all() and np.isfinite(got[~hole]).all()
+    assert np.abs(got[~hole] - z[~hole]).max() <= 1 / 256

@@ -16,6 +16,7 @@ from __future__ import annotations
 import asyncio
 import math
 import os
+from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -27,7 +28,7 @@ from starlette.routing import Route
 from .. import elevation as elev
 from .. import profile as prof
 from ..errors import InputError, NotFoundError
-from .tilejson import base_url, find_grid, tilejson
+from .tilejson import Grid, base_url, find_grid, grids, tilejson
 
 if TYPE_CHECKING:
     from ..project import Project
@@ -83,16 +84,38 @@ def elevation_tile(request: Request) -> Response:
     return Response(elev.encode_png(heights), media_type="image/png", headers=headers)
 
 
+TERRARIUM = ("heights in metres, Terrarium RGB: h = R*256 + G + B/256 - 32768; "
+             "alpha 0 = no data")
+
+
+def elevation_url(layer_id: str) -> str:
+    """The elevation tile URL template of DEM layer ``layer_id`` (``{z}/{x}/{y}`` kept)."""
+    return f"/api/layers/{layer_id}/elevation/{{z}}/{{x}}/{{y}}.png"
+
+
+def elevation_grids(request: Request) -> list[Grid]:
+    """The elevation tiles of every DEM layer with kept heights, as layers of their own
+    (id ``<layer>-heights``; the DEM's own pyramid grid, Terrarium PNG), top first."""
+    out = []
+    by_id = {g.layer_id: g for g in grids(request)}
+    for lay in _dem_layers(request.app.state.site.project):
+        g = by_id.get(str(lay["id"]))
+        if g is not None:
+            out.append(replace(g, layer_id=f"{g.layer_id}-heights", name=f"{g.name} (heights)",
+                               kind="elevation", url=elevation_url(g.layer_id),
+                               media="image/png"))
+    return out
+
+
 def elevation_tilejson(request: Request) -> JSONResponse:
     project = request.app.state.site.project
     lay, _ = _dem_layer(project, request.path_params["layer"])
     grid = find_grid(request, lay["id"])
     doc = tilejson(grid, project.site, base_url(request))
     doc["name"] = f"{grid.name} (heights)"
-    doc["tiles"] = [f"{base_url(request)}/api/layers/{lay['id']}/elevation/{{z}}/{{x}}/{{y}}.png"]
+    doc["tiles"] = [base_url(request) + elevation_url(str(lay["id"]))]
     doc["encoding"] = "terrarium"
-    doc["description"] = ("heights in metres, Terrarium RGB: h = R*256 + G + B/256 - 32768; "
-                          "alpha 0 = no data")
+    doc["description"] = TERRARIUM
     if "rovermap" in doc:
         doc["rovermap"]["format"] = "image/png"
     return JSONResponse(doc, headers={"Cache-Control": "no-cache"})

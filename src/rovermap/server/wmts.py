@@ -1,7 +1,9 @@
 """OGC WMTS 1.0.0, RESTful: ``GET /wmts/1.0.0/WMTSCapabilities.xml`` (docs/api.md).
 
 GIS clients (QGIS, GDAL's WMTS driver, ArcGIS, MMGIS) open every image, DEM and Navcam mosaic
-layer live from this one document.  Tiles are not resampled for it: each layer's
+layer live from this one document, and every DEM layer's heights as a layer of its own
+(``<layer>-heights``: Terrarium PNG tiles on the DEM's grid, ``h = R*256 + G + B/256 - 32768``
+metres, :mod:`rovermap.elevation`).  Tiles are not resampled for it: each layer's
 ``ResourceURL`` template is its ordinary tile URL (``/tiles/...``, the server's fast path) with
 ``{TileMatrix}/{TileCol}/{TileRow}`` in place of ``{z}/{x}/{y}``.
 
@@ -31,6 +33,7 @@ from starlette.responses import Response
 from starlette.routing import Route
 
 from ..body import SiteFrame
+from .profile import TERRARIUM, elevation_grids
 from .tilejson import Grid, base_url, grids
 
 NS = {
@@ -105,7 +108,8 @@ def capabilities(layers: list[Grid], frame: SiteFrame, base: str, site_name: str
         x0, y0, x1, y1 = g.extent
         lay = _sub(contents, "Layer")
         _sub(lay, "ows:Title", g.name)
-        _sub(lay, "ows:Abstract", f"{g.kind} layer {g.layer_id}")
+        _sub(lay, "ows:Abstract", TERRARIUM if g.kind == "elevation"
+             else f"{g.kind} layer {g.layer_id}")
         lons, lats = frame.to_lonlat([x0, x1, x0, x1], [y0, y0, y1, y1])
         wgs = _sub(lay, "ows:WGS84BoundingBox")
         _sub(wgs, "ows:LowerCorner", f"{_num(min(lons))} {_num(min(lats))}")
@@ -166,7 +170,7 @@ def wmts_capabilities(request: Request) -> Response:
                 'basemap)</ows:ExceptionText></ows:Exception></ows:ExceptionReport>')
         return Response(body, status_code=404, media_type="application/xml")
     name = str(project.get_meta("site_name", project.root.name))
-    xml = capabilities(grids(request), frame, base_url(request), name)
+    xml = capabilities(grids(request) + elevation_grids(request), frame, base_url(request), name)
     return Response(xml, media_type="application/xml", headers={"Cache-Control": "no-cache"})
 
 
