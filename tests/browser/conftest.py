@@ -121,6 +121,26 @@ class MapPage:
         if ms:
             self.page.wait_for_timeout(ms)
 
+    def frames(self, n: int = 2) -> None:
+        """Wait until the page has drawn ``n`` more animation frames (after input events,
+        which Playwright has already dispatched, so their handlers have run)."""
+        self.page.evaluate("n => new Promise(r => { const f = k => k ? requestAnimationFrame("
+                           "() => f(k - 1)) : r(true); f(n); })", n)
+
+    def click_map(self, px: float, py: float) -> None:
+        """Click page pixel (px, py) and wait for the map's ``singleclick`` (OpenLayers sends
+        it once no second click came within its double-click delay) to be handled."""
+        self.page.evaluate("() => { window.__rmClicks = 0; window.rovermap.map.once("
+                           "'singleclick', () => { setTimeout(() => window.__rmClicks++); }); }")
+        self.page.mouse.click(px, py)
+        self.page.wait_for_function("() => window.__rmClicks > 0")
+
+    def patched(self, path: str) -> Any:
+        """``with mp.patched('/api/layers/')``: wait for the PATCH of ``path`` the block sends
+        (the layer panel saves visibility, opacity and order)."""
+        return self.page.expect_response(
+            lambda r: r.request.method == "PATCH" and path in r.url and r.ok)
+
     def set_view(self, center: list[float], percent: float) -> None:
         self.js("(rm.view.setCenter(arg[0]), rm.view.setResolution(rm.fullResolution * 100 / "
                 "arg[1]), true)", [center, percent])

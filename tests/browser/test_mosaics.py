@@ -92,9 +92,7 @@ def test_dragged_mosaic_moves_live_and_is_see_through(map_page, api):
     page.mouse.down()
     for k in range(1, 11):
         page.mouse.move(px + u[0] * step * k, py - u[1] * step * k)
-    page.wait_for_timeout(150)
-    mp.page.evaluate("() => new Promise(r => requestAnimationFrame(() => "
-                     "requestAnimationFrame(r)))")
+    mp.frames(3)
     live = mp.js("rm.traverse.position(arg)", idx)
     assert np.hypot(live[0] - pos[0], live[1] - pos[1]) == pytest.approx(3.0, abs=0.2)
     assert mp.js("rm.mosaics.byPoint.get(arg).grid.shift", idx) == pytest.approx(live)
@@ -203,7 +201,7 @@ def test_drag_a_demo_mosaic_to_its_true_position(browser, demo_server):
         page.mouse.down()
         for k in range(1, 21):
             page.mouse.move(px + (tx - px) * k / 20, py + (ty - py) * k / 20)
-        page.wait_for_timeout(150)
+        mp.frames(3)
         assert mp.js("rm.mosaics.layerOf(arg).getOpacity()", idx) == 0.5
         mp.shot("demo-mosaic-dragging")
         page.mouse.up()

@@ -74,15 +74,17 @@ def test_wheel_zoom_about_the_pointer(map_page):
     p = map_page.page
     p.mouse.move(px, py)
     p.mouse.wheel(0, -300)
-    p.wait_for_timeout(500)
-    map_page.settle(200)
+    p.wait_for_function("r => rovermap.view.getResolution() < r * 0.9 && "
+                        "!rovermap.view.getAnimating()", arg=res0)
+    map_page.settle()
     res1 = map_page.js("rm.view.getResolution()")
     assert res1 < res0 * 0.9, "wheel up did not zoom in"
     after = map_page.coord_at(px, py)
     assert math.dist(before, after) < 2 * res1, (before, after)
     p.mouse.wheel(0, 300)
-    p.wait_for_timeout(500)
-    map_page.settle(200)
+    p.wait_for_function("r => rovermap.view.getResolution() > r * 1.1 && "
+                        "!rovermap.view.getAnimating()", arg=res1)
+    map_page.settle()
     assert map_page.js("rm.view.getResolution()") > res1 * 1.1, "wheel down did not zoom out"
 
 
@@ -101,8 +103,10 @@ def test_right_drag_zooms_to_fit_the_rectangle(map_page):
     p.mouse.down(button="right")
     for k in range(1, 9):
         p.mouse.move(a[0] + (b[0] - a[0]) * k / 8, a[1] + (b[1] - a[1]) * k / 8)
+    res0 = map_page.js("rm.view.getResolution()")
     p.mouse.up(button="right")
-    p.wait_for_timeout(400)
+    p.wait_for_function("r => rovermap.view.getResolution() < r && "
+                        "!rovermap.view.getAnimating()", arg=res0)
     map_page.settle()
     assert p.evaluate("() => window.__ctx") == 0, "the context menu was not suppressed"
     ext = map_page.js("rm.view.calculateExtent(rm.map.getSize())")
@@ -198,7 +202,7 @@ def test_pointer_readout_both_ways(map_page):
 def test_basemap_crisp_above_100_percent(map_page):
     """Above 100 % the basemap is drawn without smoothing: magnified pixels are flat blocks."""
     map_page.set_view([0.1, 0.1], 800)
-    map_page.page.wait_for_timeout(300)
+    map_page.frames()
     flat = map_page.page.evaluate("""() => {
       const c = document.querySelector('#map canvas');
       const ctx = c.getContext('2d');

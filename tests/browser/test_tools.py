@@ -125,23 +125,23 @@ def test_layer_visibility_opacity_order(map_page, api):
     # visibility
     box = row.locator(".rm-layer-visible")
     was = box.is_checked()
-    box.click()
-    mp.page.wait_for_timeout(300)
+    with mp.patched(f"/api/layers/{top['id']}"):
+        box.click()
     assert mp.js("rm.byId.get(arg).getVisible()", top["id"]) is (not was)
     assert _layers(api)[top["id"]]["visible"] is (not was)
     # opacity
     slider = row.locator(".rm-layer-opacity")
     slider.fill("0.65")
-    slider.dispatch_event("change")
-    mp.page.wait_for_timeout(300)
+    with mp.patched(f"/api/layers/{top['id']}"):
+        slider.dispatch_event("change")
     assert mp.js("rm.byId.get(arg).getOpacity()", top["id"]) == pytest.approx(0.65)
     assert _layers(api)[top["id"]]["opacity"] == pytest.approx(0.65)
-    # order: move the top layer down one
-    row.locator(".rm-layer-down").click()
-    mp.page.wait_for_timeout(400)
-    after = _layers(api)
+    # order: move the top layer down one (two PATCHes, the one below last)
     below = max((lay for lay in before.values() if lay["id"] != top["id"]),
                 key=lambda lay: lay["position"])
+    with mp.patched(f"/api/layers/{below['id']}"):
+        row.locator(".rm-layer-down").click()
+    after = _layers(api)
     assert after[top["id"]]["position"] == below["position"]
     assert after[below["id"]]["position"] == top["position"]
     z_top = mp.js("rm.byId.get(arg).getZIndex()", top["id"])
@@ -150,16 +150,17 @@ def test_layer_visibility_opacity_order(map_page, api):
     first = mp.page.locator(".rm-layer").first.get_attribute("data-layer")
     assert first == below["id"], "the list shows the top layer first"
     # ... and back up, restoring what the other tests expect
-    mp.page.locator(f".rm-layer[data-layer='{top['id']}'] .rm-layer-up").click()
-    mp.page.locator(f".rm-layer[data-layer='{top['id']}'] .rm-layer-visible").click()
-    mp.page.wait_for_timeout(400)
+    with mp.patched(f"/api/layers/{below['id']}"):
+        mp.page.locator(f".rm-layer[data-layer='{top['id']}'] .rm-layer-up").click()
+    with mp.patched(f"/api/layers/{top['id']}"):
+        mp.page.locator(f".rm-layer[data-layer='{top['id']}'] .rm-layer-visible").click()
     restored = _layers(api)
     assert restored[top["id"]]["position"] == top["position"]
     assert restored[top["id"]]["visible"] is was
     slider = mp.page.locator(f".rm-layer[data-layer='{top['id']}'] .rm-layer-opacity")
     slider.fill(str(top["opacity"]))
-    slider.dispatch_event("change")
-    mp.page.wait_for_timeout(300)
+    with mp.patched(f"/api/layers/{top['id']}"):
+        slider.dispatch_event("change")
     assert _layers(api)[top["id"]]["opacity"] == pytest.approx(top["opacity"])
 
 

@@ -59,8 +59,7 @@ def test_diamonds_only_from_5_percent(map_page, api):
         assert mp.js("rm.traverse.diamondsVisible()") is shown, pct
         assert (mp.js("rm.traverse.path.drawnDiamonds") > 0) is shown, pct
         px, py = mp.pixel_of(*pos)
-        mp.page.mouse.click(px, py)
-        mp.page.wait_for_timeout(400)
+        mp.click_map(px, py)
         assert mp.js("rm.traverse.selected") == (idx if shown else -1), pct
         mp.js("rm.select(-1)")
 
@@ -98,7 +97,7 @@ def test_drag_bends_path_like_the_reference_and_undo_redo(map_page, api, new_map
     px, py = mp.pixel_of(*pos)
     page = mp.page
     mp.press_and_drag(px, py, 20, 3, -2)
-    page.wait_for_timeout(100)  # the last animation frame
+    mp.frames()  # the last animation frame
     # live, during the drag: the line's coordinates are the reference stretch
     live = mp.js("rm.traverse.position(arg)", idx)
     res = mp.js("rm.view.getResolution()")
@@ -180,7 +179,7 @@ def test_line_is_drawn_where_the_path_is_during_and_after_a_drag(map_page, api):
     px, py = mp.pixel_of(*pos)
     page = mp.page
     mp.press_and_drag(px, py, 15)
-    page.wait_for_timeout(200)  # the last animation frames
+    mp.frames(3)  # the last animation frames
     assert mp.js("rm.rebender.count") > 0
     live = _corrected(mp)
     lo, hi = max(0, idx - 40), min(len(live), idx + 40)
@@ -357,7 +356,7 @@ def test_mosaics_follow_their_location(map_page, api):
     px, py = mp.pixel_of(*pos)
     page = mp.page
     mp.press_and_drag(px, py, 10)
-    page.wait_for_timeout(100)
+    mp.frames()
     live = mp.js("rm.traverse.position(arg)", idx)
     assert live != pytest.approx(pos)
     assert mp.js("rm.mosaics.byPoint.get(arg).grid.shift", idx) == pytest.approx(live)
