@@ -10,6 +10,7 @@ an ``admin`` also restores, manages layers and accounts.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import secrets
 import time
@@ -28,7 +29,13 @@ ROLES: tuple[Role, ...] = ("viewer", "editor", "admin")
 SESSION_SECONDS = 12 * 3600
 
 _hasher = PasswordHasher()
-_DUMMY = _hasher.hash("not a password")
+
+
+@functools.cache
+def _dummy() -> str:
+    """A hash to verify against for unknown names (same time as a real check); made on first
+    use, not at import (every CLI start would pay ~0.2 s of argon2 for it)."""
+    return _hasher.hash("not a password")
 
 
 @dataclass(frozen=True)
@@ -106,7 +113,7 @@ def verify(project: Project, name: str, password: str) -> Account | None:
     row = project.db.execute("SELECT role, password_hash FROM users WHERE name = ?",
                              (name,)).fetchone()
     try:
-        _hasher.verify(_DUMMY if row is None else row[1], password)
+        _hasher.verify(_dummy() if row is None else row[1], password)
     except (VerificationError, InvalidHashError):
         return None
     return None if row is None else Account(name, _role(row[0]))

@@ -19,8 +19,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pyogrio
-import shapely
 
 from ..body import is_geojson_default
 from ..errors import InputError
@@ -37,6 +35,9 @@ DRIVERS = {"geojson": "GeoJSON", "kml": "KML", "shp": "ESRI Shapefile", "gpkg": 
 
 def read_vector(path: Path, fmt: str) -> Table:
     """Read the first layer of a vector file into a :class:`Table`."""
+    import pyogrio  # here, not at import: it pulls in pandas (~0.3 s on every CLI start)
+    import shapely
+
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
