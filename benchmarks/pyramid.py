@@ -15,7 +15,8 @@ child's ``ru_maxrss`` (``os.wait4``).  Prints megapixels/second, the ratio, peak
 the time extrapolated to the paper's 7.89-gigapixel map (60763 x 129774).
 
 Reference on this machine: ``vips dzsave`` cuts 1 gigapixel into JPEG tiles in about 21 s with
-140 MiB peak.  Target: rovermap within 1.25x of ``vips dzsave``, peak memory under 1 GiB.
+140 MiB peak.  Target (issue 15): rovermap <= 1.0x ``vips dzsave`` wall time at 1 gigapixel and
+the 7.89 Gpx map under 150 s extrapolated, peak memory under 1 GiB.
 
     .venv/bin/python benchmarks/pyramid.py                  # 1000 megapixels
     .venv/bin/python benchmarks/pyramid.py --megapixels 50  # quick run
@@ -210,14 +211,14 @@ def main() -> None:
               f" load average now {os.getloadavg()[0]:.1f} on {os.cpu_count()} cpus")
         print(f"{'build':<22}{'wall s':>9}{'Mpx/s':>9}{'cpu s':>9}{'peak MiB':>10}"
               f"{'tiles':>8}{'MiB out':>9}{'7.89 Gpx (min)':>16}")
-        for k, (dt, cpu, rss, n, size) in results.items():
-            print(f"{k:<22}{dt:>9.2f}{npix / 1e6 / dt:>9.1f}{cpu:>9.1f}{rss / 2**20:>10.0f}"
+        for name, (dt, cpu, rss, n, size) in results.items():
+            print(f"{name:<22}{dt:>9.2f}{npix / 1e6 / dt:>9.1f}{cpu:>9.1f}{rss / 2**20:>10.0f}"
                   f"{n:>8}{size / 2**20:>9.0f}{dt * PAPER_PIXELS / npix / 60:>16.1f}")
         print()
         for fmt, *_ in formats:
             rm, vp = results[f"rovermap {fmt}"], results[f"vips dzsave {fmt}"]
             print(f"ratio rovermap / vips dzsave ({fmt}): wall {rm[0] / vp[0]:.3f}, "
-                  f"cpu {rm[1] / vp[1]:.3f} (target <= 1.25 for jpeg)")
+                  f"cpu {rm[1] / vp[1]:.3f} (target <= 1.0 for jpeg)")
             if f"pyvips dzsave {fmt}" in results:
                 pv = results[f"pyvips dzsave {fmt}"]
                 print(f"ratio rovermap / plain pyvips dzsave ({fmt}): wall {rm[0] / pv[0]:.3f}, "

@@ -150,3 +150,124 @@ def test_pds3_img_pyramid_equals_geotiff_pyramid(tmp_path: Path, dtype: str, fmt
     ref, got = _tiles(tmp_path / "out-tif", ext), _tiles(tmp_path / "out-img", ext)
     assert got.keys() == ref.keys() and len(ref) > 5
     assert all(np.array_equal(got[k], ref[k]) for k in ref)
+
+
+# -- single-tile JPEG 2000 through OpenJPEG directly; the PNG framing ------------------------
+def _jp2(path: Path, a: npt.NDArray[np.generic], tiled: bool, **co: object) -> Path:
+    size = {"BLOCKXSIZE": 256, "BLOCKYSIZE": 256} if tiled else {"BLOCKXSIZE": W,
+                                                                  "BLOCKYSIZE": H}
+    return _write(path, a, "JP2OpenJPEG", QUALITY=100, REVERSIBLE="YES", **size, **co)
+
+
+@pytest.mark.parametrize("dtype", ["uint8", "uint16"])
+def test_openjpeg_strips_are_gdals_pixels(tmp_path: Path, dtype: str) -> None:
+    from rovermap.pyramid.openjpeg import open_strips
+
+    a = _pixels(dtype)
+    untiled, tiled = _jp2(tmp_path / "u.jp2", a, False), _jp2(tmp_path / "t.jp2", a, True)
+    with rasterio.open(tiled) as ds:
+        assert open_strips(tiled, ds) is None  # GDAL decodes codestream tiles in parallel
+    with rasterio.open(untiled) as ds:
+        r = open_strips(untiled, ds)
+        if r is None:
+            pytest.skip("no libopenjp2 reachable through ctypes")
+        with r:
+            for r0, n, c0, nc in [(0, 256, 0, W), (256, 300, 0, W), (500, 100, 0, W),
+                                  (10, 50, 123, 200), (0, H, 0, W)]:
+                got = r.read([1], r0, n, ds.dtypes[0], c0, nc)
+                ref = ds.read([1], window=rasterio.windows.Window(c0, r0, nc, n))
+                assert got.dtype == ref.dtype and np.array_equal(got, ref), (r0, n, c0, nc)
+
+
+def test_truncated_untiled_jp2_is_an_input_error(tmp_path: Path) -> None:
+    from rovermap.errors import InputError
+
+    src = _jp2(tmp_path / "cut.jp2", _pixels("uint8"), False)
+    data = src.read_bytes()
+    src.write_bytes(data[:len(data) * 6 // 10])
+    with pytest.raises(InputError, match=r"cut\.jp2"):
+        build_pyramid(src, tmp_path / "out", PyramidOptions(fmt="png", progress=False))
+    assert not (tmp_path / "out").exists()
+    assert [p.name for p in tmp_path.iterdir()] == ["cut.jp2"]
+
+
+@pytest.mark.parametrize("fmt", ["png", "jpeg"])
+def test_untiled_jp2_with_nodata_equals_geotiff(tmp_path: Path, fmt: str) -> None:
+    a = _pixels("uint8")
+    a[:40, :90] = 0
+    tif = _write(tmp_path / "src.tif", a, "GTiff", tiled=True, blockxsize=256, blockysize=256,
+                 nodata=0)
+    jp2 = _jp2(tmp_path / "src.jp2", a, False, nodata=0)
+    with rasterio.open(jp2) as ds:
+        assert ds.nodata == 0
+    opts = PyramidOptions(fmt=fmt, progress=False)  # type: ignore[arg-type]
+    build_pyramid(tif, tmp_path / "out-tif", opts)
+    build_pyramid(jp2, tmp_path / "out-jp2", opts)
+    ext = "png" if fmt == "png" else "jpg"
+    ref, got = _tiles(tmp_path / "out-tif", ext), _tiles(tmp_path / "out-jp2", ext)
+    assert got.keys() == ref.keys() and len(ref) > 5
+    assert all(np.array_equal(got[k], ref[k]) for k in ref)
+
+
+@pytest.mark.parametrize("shape", [(3, 70000, 1), (4, 30000, 3), (2, 65534, 1), (2, 65535, 1),
+                                   (3, 1, 2)])
+def test_stored_deflate_is_the_png_scanlines(shape: tuple[int, int, int]) -> None:
+    import zlib
+
+    from rovermap.pyramid.stream import _adler32, stored_deflate
+
+    px = np.random.default_rng(3).integers(0, 256, shape, dtype=np.uint8)
+    z = (b"\x78\x01" + stored_deflate(px[:1], False).tobytes()
+         + stored_deflate(px[1:], True).tobytes()
+         + _adler32(px[1:], _adler32(px[:1], 1)).to_bytes(4, "big"))
+    assert zlib.decompress(z) == b"".join(b"\0" + row.tobytes() for row in px)
+
+
+@pytest.mark.parametrize("dtype", ["uint8", "uint16"])
+def test_pds3_raw_layout_is_read_by_libvips(tmp_path: Path, dtype: str) -> None:
+    from rovermap.pyramid.stream import _pds_raw_layout
+
+    a = _pixels(dtype)
+    img = _pds3(tmp_path / "src.IMG", a)
+    with rasterio.open(img) as ds:
+        layout = _pds_raw_layout(img, ds)
+    item = np.dtype(dtype).itemsize
+    assert layout == (2 * W * item, "uchar" if item == 1 else "ushort", item == 2)
+    # layouts it does not read itself (here a line prefix) are left to GDAL
+    bad = tmp_path / "bad.IMG"
+    data = img.read_bytes()
+    bad.write_bytes(data.replace(b"  BANDS = 1\r\n", b"  BANDS = 1\r\nLINE_PREFIX_BYTES=4\r\n", 1)[
+        :len(data)])
+    with rasterio.open(bad) as ds:
+        assert _pds_raw_layout(bad, ds) is None
+
+
+def _resident_kb(path: Path) -> int:
+    """Rss (kB) of this process's mappings of ``path`` (/proc/self/smaps)."""
+    total, inside = 0, False
+    for line in Path("/proc/self/smaps").read_text().splitlines():
+        if "-" in line.split(" ", 1)[0] and len(line.split()) >= 5:
+            inside = line.rstrip().endswith(str(path))
+        elif inside and line.startswith("Rss:"):
+            total += int(line.split()[1])
+    return total
+
+
+def test_mapped_trim_drops_pages_behind_and_keeps_the_data(tmp_path: Path) -> None:
+    import mmap
+
+    from rovermap.pyramid.stream import _MappedTrim
+
+    f = tmp_path / "raw.bin"
+    payload = np.random.default_rng(5).integers(0, 256, 8 * 2**20, dtype=np.uint8)
+    f.write_bytes(payload.tobytes())
+    with open(f, "rb") as fh, mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as m:
+        view = np.frombuffer(m, np.uint8)
+        assert int(view.sum()) == int(payload.sum())  # every page resident
+        before = _resident_kb(f.resolve())
+        trim = _MappedTrim(f, 0, payload.size, margin=0, step=2**20)
+        trim.update(0.75)
+        after = _resident_kb(f.resolve())
+        assert after < before - 4096  # ~6 of the 8 MiB dropped
+        assert np.array_equal(view, payload)  # read back from the page cache
+        del view

@@ -399,6 +399,12 @@ def fill_gaps(img: npt.ArrayLike, levels: int = 4) -> npt.NDArray[np.uint8]:
 
     ``img`` is (h, w, c) uint8 with alpha last (grey+alpha or RGBA); returns a new array.
 
+    Computed coarse to fine: the counts and colour sums of level ``k`` are the 2 x 2 block
+    sums of level ``k - 1`` (exact integers, so the means are those of the valid pixels of
+    each ``2**k`` block); from the coarsest level down, a block without valid pixels takes
+    its parent's value, so every empty pixel reads the finest block with data above it in
+    one 2 x 2 expansion.
+
     Examples
     --------
     >>> a = np.zeros((8, 8, 2), np.uint8)
@@ -412,24 +418,51 @@ def fill_gaps(img: npt.ArrayLike, levels: int = 4) -> npt.NDArray[np.uint8]:
     """
     a = np.asarray(img, dtype=np.uint8)
     h, w, nb = a.shape
-    out = a.copy()
     valid = a[..., -1] > 0
-    filled = valid.copy()
-    colour = a[..., :-1].astype(np.float32) * valid[..., None]
-    for k in range(1, levels + 1):
-        f = 1 << k
-        hh, ww = -(-h // f), -(-w // f)
-        ph, pw = hh * f - h, ww * f - w
-        cnt = np.pad(valid, ((0, ph), (0, pw))).reshape(hh, f, ww, f).sum(axis=(1, 3))
-        sums = np.pad(colour, ((0, ph), (0, pw), (0, 0))).reshape(hh, f, ww, f, nb - 1
-                                                                   ).sum(axis=(1, 3))
+    if levels < 1 or a.size == 0:
+        return a.copy()
+    # Block counts and colour sums of levels 1 .. levels, each from the one below (exact
+    # integers: at most 4**levels * 255).
+    cnt: npt.NDArray[Any] = valid.astype(np.uint16 if levels <= 4 else np.uint32)
+    tot: npt.NDArray[Any] = (a[..., :-1] * valid[..., None]).astype(cnt.dtype)
+    pyramid = []
+    for _ in range(levels):
+        cnt, tot = _block_sums(cnt), _block_sums(tot)
+        pyramid.append((cnt, tot))
+    # Coarsest to finest: a block without data takes its parent's value, which is already
+    # the value of the finest block with data above it (none: alpha 0).
+    fill: npt.NDArray[np.uint8] | None = None
+    for cnt, tot in reversed(pyramid):
         has = cnt > 0
-        mean = np.zeros((hh, ww, nb), np.uint8)
-        mean[..., :-1] = np.round(sums / np.maximum(cnt, 1)[..., None]).clip(0, 255)
+        mean = np.empty((*cnt.shape, nb), np.uint8)
+        mean[..., :-1] = np.round(tot / np.maximum(cnt, 1).astype(np.int64)[..., None]
+                                  ).clip(0, 255)
         mean[..., -1] = 255 * has
-        todo = ~filled & np.repeat(np.repeat(has, f, 0), f, 1)[:h, :w]
-        if todo.any():
-            rr, cc = np.nonzero(todo)
-            out[rr, cc] = mean[rr // f, cc // f]
-            filled |= todo
+        if fill is not None:
+            np.copyto(mean, _repeat2(fill, *cnt.shape), where=~has[..., None])
+        fill = mean
+    assert fill is not None
+    up = _repeat2(fill, h, w)
+    take = ~valid & (up[..., -1] > 0)
+    if nb in (2, 4) and a.flags.c_contiguous:  # whole pixels as one uint16 / uint32
+        px = np.uint16 if nb == 2 else np.uint32
+        out = np.where(take, up.view(px)[..., 0], a.view(px)[..., 0])
+        return np.ascontiguousarray(out[..., None].view(np.uint8))
+    out = a.copy()
+    out[take] = up[take]
     return out
+
+
+def _block_sums(a: npt.NDArray[Any]) -> npt.NDArray[Any]:
+    """Sums over 2 x 2 blocks of the first two axes (zero-padded to even sides)."""
+    h, w = a.shape[:2]
+    if h % 2 or w % 2:
+        a = np.pad(a, ((0, h % 2), (0, w % 2)) + ((0, 0),) * (a.ndim - 2))
+    out: npt.NDArray[Any] = a[0::2, 0::2] + a[1::2, 0::2] + a[0::2, 1::2] + a[1::2, 1::2]
+    return out
+
+
+def _repeat2(a: npt.NDArray[np.uint8], h: int, w: int) -> npt.NDArray[np.uint8]:
+    """Each cell of ``a`` repeated over a 2 x 2 block, cut to ``h x w``."""
+    r, c = np.arange(h) // 2, np.arange(w) // 2
+    return a.take(r, axis=0).take(c, axis=1)

@@ -33,7 +33,8 @@ import math
 import os
 import shutil
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from concurrent.futures import Executor, ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -151,18 +152,37 @@ Progress = Callable[[int, int], None]
 """``on_progress(done, total)``: called as a long step advances."""
 
 
+def _render_job(job: tuple[int, float, float, float, int, int, tuple[int, ...]]) -> np.ndarray:
+    """One basemap block in a worker process: :func:`render_block` of ``(seed, extent, x0, y0,
+    rows, cols, noise_key)`` at 0.25 m."""
+    seed, extent, x0, y0, h, w, key = job
+    return render_block(_terrain_for(seed, extent), x0, y0, PIXEL_M, h, w, noise_key=key)
+
+
 def write_basemap(terrain: Terrain, site: SiteFrame, path: Path, size: int, *,
-                  progress: bool = True, on_progress: Progress | None = None) -> Path:
-    """Render the ``size x size`` 0.25 m basemap centred on site (0, 0) into a GeoTIFF."""
+                  progress: bool = True, on_progress: Progress | None = None,
+                  workers: int = 1) -> Path:
+    """Render the ``size x size`` 0.25 m basemap centred on site (0, 0) into a GeoTIFF.
+
+    The blocks are rendered in ``workers`` processes (1: in this one) and written here in
+    order; each block is a pure function of the terrain and its window, so the file is the
+    same whatever ``workers``."""
     _check_disk(path, int(size * size * 0.7) + (1 << 20))
     half = size * PIXEL_M / 2
     wins = _windows(size, size)
+    jobs = [(terrain.seed, terrain.extent_m, -half + c * PIXEL_M, half - r * PIXEL_M, h, w,
+             (r, c)) for r, c, h, w in wins]
+    nw = max(1, min(workers, len(wins)))
     with atomic_file(path) as tmp, \
-            rasterio.open(tmp, "w", **_profile(site, size, size, PIXEL_M, "uint8")) as ds:
-        for k, (r, c, h, w) in enumerate(tqdm(wins, desc="basemap", unit="block",
-                                              disable=not progress)):
-            img = render_block(terrain, -half + c * PIXEL_M, half - r * PIXEL_M, PIXEL_M,
-                               h, w, noise_key=(r, c))
+            rasterio.open(tmp, "w", **_profile(site, size, size, PIXEL_M, "uint8")) as ds, \
+            _pool(nw) as ex:
+        blocks: Iterable[np.ndarray] = (
+            ex.map(_render_job, jobs) if ex is not None else
+            (render_block(terrain, x0, y0, PIXEL_M, h, w, noise_key=key)
+             for _, _, x0, y0, h, w, key in jobs))
+        for k, ((r, c, h, w), img) in enumerate(zip(
+                tqdm(wins, desc="basemap", unit="block", disable=not progress), blocks,
+                strict=True)):
             ds.write(img, 1, window=Window(c, r, w, h))
             if on_progress is not None:
                 on_progress(k + 1, len(wins))
@@ -350,6 +370,60 @@ def truth(project_root: str | os.PathLike[str]) -> dict[str, np.ndarray]:
         return {k: f[k] for k in f.files}
 
 
+# -- worker processes -----------------------------------------------------------------------
+def _pool_init(threads: int) -> None:
+    """In a worker process: ``threads`` threads for the terrain (the pool already runs about
+    one process per core)."""
+    from .terrain import set_threads
+
+    set_threads(threads)
+
+
+_THREAD_ENV = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "VIPS_CONCURRENCY")
+"""Thread counts a worker's libraries read when they load: OpenBLAS (the terrain's lattice
+products; its idle threads spin, which cost the basemap ~30 % more CPU with 2 processes x 2
+threads on 2 cores), OpenMP, libvips (tiling)."""
+
+
+@contextlib.contextmanager
+def _pool(workers: int, threads: int = 1) -> Iterator[Executor | None]:
+    """A process pool of ``workers`` (spawned: no inherited locks or threads), None for 1.
+
+    Each worker runs ``threads`` threads: the variables of :data:`_THREAD_ENV` are set while
+    the workers are started (all at once, here) and restored after, so this process keeps
+    its own.  On an error or Ctrl-C the queued jobs are cancelled, so the build stops at
+    once."""
+    if workers <= 1:
+        yield None
+        return
+    import multiprocessing as mp
+
+    saved = {k: os.environ.get(k) for k in _THREAD_ENV}
+    os.environ.update({k: str(threads) for k in _THREAD_ENV})
+    try:
+        ex = ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"),
+                                 initializer=_pool_init, initargs=(threads,))
+        for _ in range(workers):  # a spawn pool starts one worker per submit, if none idles
+            ex.submit(os.getpid)
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+    try:
+        yield ex
+    except BaseException:
+        ex.shutdown(wait=True, cancel_futures=True)
+        raise
+    ex.shutdown(wait=True)
+
+
+def default_workers() -> int:
+    """Worker processes for the demo's parallel steps: one per CPU."""
+    return max(1, os.cpu_count() or 1)
+
+
 # -- Navcam point clouds ------------------------------------------------------------------------
 _WORKER_TERRAIN: dict[tuple[int, float], Terrain] = {}
 
@@ -376,14 +450,17 @@ def _navcam_job(job: dict[str, Any]) -> dict[str, Any]:
     pts = rotate_cloud(pts, job.get("heading_error", 0.0))  # projected with the rover's heading
     with atomic_file(f) as tmp:
         np.savez(tmp, points=pts, intensity=inten)
+    # the products from the cloud in memory: what reading the file back would give
     return build_location(job["root"], job["point"], [f], site=job["site"],
-                          position=job["position"], site_drive=job["site_drive"])
+                          position=job["position"], site_drive=job["site_drive"],
+                          clouds=[(pts, inten)])
 
 
 def build_navcam(project: Project, terrain: Terrain, truth: dict[str, np.ndarray], *,
                  seed: int = 0, progress: bool = True, size_px: int = 512,
                  limit: int | None = None, workers: int | None = None,
-                 on_progress: Progress | None = None) -> int:
+                 on_progress: Progress | None = None,
+                 points: Sequence[int] | None = None) -> int:
     """Synthesise each Navcam location's point cloud at its TRUE position and import it.
 
     The cloud is made by :func:`rovermap.navcam.synth.synthesize_cloud` from the ground truth
@@ -392,8 +469,11 @@ def build_navcam(project: Project, terrain: Terrain, truth: dict[str, np.ndarray
     :func:`rovermap.navcam.products.build_location` at the *reported* position, so the mosaic
     visibly misses the basemap's features until the location is corrected.  Locations run in
     ``workers`` processes (default: one per CPU; 1 = in this process).  Returns the number of
-    locations built (the first ``limit`` only, if given); 0 (with a message) when
-    rovermap.navcam is not available.  ``on_progress(built, total)`` follows the locations.
+    locations built (the first ``limit`` only, if given; only the traverse points ``points``,
+    if given: benchmarks); 0 (with a message) when rovermap.navcam is not available.
+    ``on_progress(built, total)`` follows the locations.  Each worker process runs its
+    location single-threaded (terrain, libvips): the pool already keeps every core busy.
+    Resumable: a location whose products are done from its cloud file is skipped.
     """
     try:
         from ..navcam.products import is_done, register
@@ -409,7 +489,10 @@ def build_navcam(project: Project, terrain: Terrain, truth: dict[str, np.ndarray
         raise NotFoundError(f"{project.root}: the demo has no traverse yet")
     jobs = []
     built = 0
-    for k, i in enumerate(nav.tolist()):
+    want = None if points is None else {int(p) for p in points}
+    ks = [k for k in range(nav.size) if want is None or int(nav[k]) in want]
+    for k in ks:
+        i = int(nav[k])
         f = clouds / f"cloud_p{i}.npz"  # `rovermap navcam add <dir> --point-by-name` reads these
         if f.exists() and is_done(project.root, i, [f]):
             built += 1
@@ -425,27 +508,26 @@ def build_navcam(project: Project, terrain: Terrain, truth: dict[str, np.ndarray
             "azimuth": None if a1 - a0 >= 360 else (a0 - hd, a1 - hd),
             "cloud_seed": seed * 1_000_003 + i, "size_px": size_px, "seed": terrain.seed,
             "extent": terrain.extent_m})
-    nw = max(1, min(workers or os.cpu_count() or 1, len(jobs)))
+    nw = max(1, min(workers or default_workers(), len(jobs)))
     bar = tqdm(total=len(jobs), desc="navcam", unit="loc", disable=not progress)
 
     def step() -> None:
         bar.update()
         if on_progress is not None:
-            on_progress(built, int(nav.size))
+            on_progress(built, len(ks))
 
     if on_progress is not None:
-        on_progress(built, int(nav.size))
+        on_progress(built, len(ks))
     try:
-        if nw == 1:
-            for job in jobs:
-                register(project, _navcam_job({**job, "terrain": terrain}))
-                built += 1
-                step()
-        else:
-            import multiprocessing as mp
-            from concurrent.futures import ProcessPoolExecutor, as_completed
+        with _pool(nw) as ex:
+            if ex is None:
+                for job in jobs:
+                    register(project, _navcam_job({**job, "terrain": terrain}))
+                    built += 1
+                    step()
+            else:
+                from concurrent.futures import as_completed
 
-            with ProcessPoolExecutor(nw, mp_context=mp.get_context("spawn")) as ex:
                 futs = [ex.submit(_navcam_job, job) for job in jobs]
                 for fut in as_completed(futs):
                     register(project, fut.result())
@@ -489,6 +571,14 @@ def _clear(project: Project, meta: dict[str, Any] | None) -> None:
     shutil.rmtree(demo_dir(project.root), ignore_errors=True)
 
 
+def cpu_seconds() -> float:
+    """CPU seconds of this process (all threads) and of its finished worker processes."""
+    import resource
+
+    ch = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return time.process_time() + ch.ru_utime + ch.ru_stime
+
+
 class _Reporter:
     """Writes the meta ``demo_progress`` (``{stage, text, done, total, updated}``), at most
     twice a second while a step advances."""
@@ -523,6 +613,10 @@ def build_demo(root: str | os.PathLike[str], *, size: int = 8192, seed: int = 0,
     full basemap and rebuilds the layer in place (``meta.demo.basemap_build``: ``"preview"``
     or ``"full"``).  The ground truth (full basemap, DEM, traverse, clouds) is the same
     either way.
+
+    The full basemap (a site of 4096 px or more) and the Navcam locations are built in one
+    worker process per CPU (:func:`default_workers`); the meta ``demo.timing`` records each
+    step's wall seconds and, as ``<step>_cpu``, its CPU seconds including the workers'.
     """
     if not (MIN_SIZE <= int(size) <= MAX_SIZE):
         raise InputError(f"--size must be between {MIN_SIZE} and {MAX_SIZE} pixels, got {size}")
@@ -538,13 +632,13 @@ def build_demo(root: str | os.PathLike[str], *, size: int = 8192, seed: int = 0,
     state: dict[str, Any] = meta or {"params": params, "steps": {}, "layers": {}, "timing": {}}
     steps, timing = state["steps"], state["timing"]
 
-    cpu = [time.process_time()]
+    cpu = [cpu_seconds()]
 
     def done(step: str, seconds: float) -> None:
         steps[step] = True
         timing[step] = round(seconds, 2)
-        now = time.process_time()
-        timing[f"{step}_cpu"] = round(now - cpu[0], 2)  # CPU seconds, all threads
+        now = cpu_seconds()
+        timing[f"{step}_cpu"] = round(now - cpu[0], 2)  # CPU s, all threads and workers
         cpu[0] = now
         project.set_meta("demo", state)
 
@@ -563,27 +657,28 @@ def build_demo(root: str | os.PathLike[str], *, size: int = 8192, seed: int = 0,
     shown = state.get("basemap_build", "full") if "basemap" in layers else None
     if not full and not preview:
         t = time.perf_counter()
-        cpu[0] = time.process_time()
+        cpu[0] = cpu_seconds()
         report("basemap", "rendering the full-resolution basemap")
         write_basemap(terrain, site, basemap, size, progress=progress, on_progress=lambda d, n:
-                      report("basemap", "rendering the full-resolution basemap", d, n))
+                      report("basemap", "rendering the full-resolution basemap", d, n),
+                      workers=default_workers() if size >= 4 * BLOCK else 1)
         done("basemap", time.perf_counter() - t)
         full = True
     elif not full and shown is None and not (steps.get("preview") and quick.exists()):
         t = time.perf_counter()
-        cpu[0] = time.process_time()
+        cpu[0] = cpu_seconds()
         report("preview", "rendering a preview basemap")
         write_preview(terrain, site, quick, size, progress=progress)
         done("preview", time.perf_counter() - t)
     first = preview and not full  # serve soon: the DEM waits for the background build
     if not first and not (steps.get("dem") and dem.exists()):
         t = time.perf_counter()
-        cpu[0] = time.process_time()
+        cpu[0] = cpu_seconds()
         write_dem(terrain, site, dem, size, progress=progress)
         done("dem", time.perf_counter() - t)
     if not steps.get("pyramid"):
         t = time.perf_counter()
-        cpu[0] = time.process_time()
+        cpu[0] = cpu_seconds()
         try:
             from ..pyramid import add_image_layer
         except ImportError as exc:
@@ -616,7 +711,7 @@ def build_demo(root: str | os.PathLike[str], *, size: int = 8192, seed: int = 0,
                 done("pyramid", time.perf_counter() - t)
     if not steps.get("traverse") or not (out / "truth.npz").exists():
         t = time.perf_counter()
-        cpu[0] = time.process_time()
+        cpu[0] = cpu_seconds()
         with project.transaction() as db:
             for table in ("places", "location_meta", "events"):
                 db.execute(f"DELETE FROM {table}")
@@ -636,7 +731,7 @@ def build_demo(root: str | os.PathLike[str], *, size: int = 8192, seed: int = 0,
         done("traverse", time.perf_counter() - t)
     if navcam is not False and not steps.get("navcam"):
         t = time.perf_counter()
-        cpu[0] = time.process_time()
+        cpu[0] = cpu_seconds()
         limit = None if navcam is True else int(navcam)
         n = build_navcam(project, terrain, truth(project.root), seed=seed, progress=progress,
                          limit=limit, on_progress=lambda d, n:

@@ -68,9 +68,18 @@ FINE_M = 0.02
 """Spacing of the fine roughness lattice (Navcam's 2 cm height-map pixel)."""
 
 CHUNK = 1 << 18
+"""Points evaluated at once (memory stays ~ a few hundred MB whatever the input size)."""
 
 _WORKERS = min(8, os.cpu_count() or 1)
-"""Points evaluated at once (memory stays ~ a few hundred MB whatever the input size)."""
+"""Threads a large evaluation is spread over (:func:`set_threads`)."""
+
+
+def set_threads(n: int) -> None:
+    """Evaluate large point sets on ``n`` threads (default: the CPU count, at most 8); 1 in
+    a worker process of a pool that already runs one process per core.  The values do not
+    depend on it."""
+    global _WORKERS
+    _WORKERS = max(1, int(n))
 
 
 # -- counter-based hashing ---------------------------------------------------------------------
@@ -385,7 +394,7 @@ class Terrain:
             fractal_band(rng, pf, FINE_M, 0.06, 0.5, 1.0, hurst=0.2),
         ])
         self._ch = _Channels(coarse, -period / 2, dx, medium, fine)
-        self._fine_flat = np.ascontiguousarray(fine.reshape(2, -1).T)
+        self._fine_rows = np.ascontiguousarray(fine.reshape(2, -1))  # (2, Pf * Pf)
         self._fine_rot = 0.37 + 0.2 * rng.random()
         self._ripple_lambda = 3.2 + 0.8 * rng.random()
         self._ripple_dir = math.radians(80.0 + 20.0 * rng.random())  # wave vector azimuth
@@ -607,22 +616,19 @@ class Terrain:
             lat = self._ch.grid(ui, uj).reshape(-1, 4)
             w = ui.size
             ja, jb = ja * w, jb * w
-            a00, a10, a01, a11 = lat[ja + ia], lat[ja + ib], lat[jb + ia], lat[jb + ib]
+            k00, k10, k01, k11 = ja + ia, ja + ib, jb + ia, jb + ib
         elif nbox <= cap:
             lat = self._ch.lattice(i0, i1, j0, j1).reshape(-1, 4)
             w = i1 - i0 + 1
-            base = (iv - j0) * w + (iu - i0)
-            a00, a10 = lat[base], lat[base + 1]
-            a01, a11 = lat[base + w], lat[base + w + 1]
+            k00 = (iv - j0) * w + (iu - i0)
+            k10, k01, k11 = k00 + 1, k00 + w, k00 + w + 1
         else:
             n = x.size
-            q = self._ch.nodes(np.concatenate([iu, iu + 1, iu, iu + 1]),
-                               np.concatenate([iv, iv, iv + 1, iv + 1]))
-            a00, a10, a01, a11 = q[:n], q[n:2 * n], q[2 * n:3 * n], q[3 * n:]
-        fu2, fv2 = fu[:, None], fv[:, None]
-        out: FloatArray = ((a00 + (a10 - a00) * fu2) * (1 - fv2)
-                           + (a01 + (a11 - a01) * fu2) * fv2).T
-        return out
+            lat = self._ch.nodes(np.concatenate([iu, iu + 1, iu, iu + 1]),
+                                 np.concatenate([iv, iv, iv + 1, iv + 1]))
+            k00 = np.arange(n)
+            k10, k01, k11 = k00 + n, k00 + 2 * n, k00 + 3 * n
+        return _bilinear(np.ascontiguousarray(lat.T), k00, k10, k01, k11, fu, fv)
 
     def _fine(self, x: FloatArray, y: FloatArray) -> FloatArray:
         """Fine roughness channels (height, albedo): bilinear on the rotated 2 cm lattice."""
@@ -637,12 +643,7 @@ class Terrain:
         m = pf - 1
         i0, i1 = iu & m, (iu + 1) & m
         j0, j1 = (iv & m) * pf, ((iv + 1) & m) * pf
-        g = self._fine_flat
-        a00, a10, a01, a11 = g[j0 + i0], g[j0 + i1], g[j1 + i0], g[j1 + i1]
-        fu2, fv2 = fu[:, None], fv[:, None]
-        out: FloatArray = ((a00 + (a10 - a00) * fu2) * (1 - fv2)
-                           + (a01 + (a11 - a01) * fu2) * fv2).T
-        return out
+        return _bilinear(self._fine_rows, j0 + i0, j0 + i1, j1 + i0, j1 + i1, fu, fv)
 
     def _sample_flat(self, x: FloatArray, y: FloatArray, rocks: bool, ripples: bool,
                      want_albedo: bool, fine: bool = True
@@ -728,6 +729,30 @@ class Terrain:
         r = np.hypot(self.crater_x[c] - x, self.crater_y[c] - y)
         c = c[r < self.crater_d[c] / 2]
         return None if c.size == 0 else int(c[np.argmax(self.crater_d[c])])
+
+
+def _bilinear(table: FloatArray, k00: np.ndarray, k10: np.ndarray, k01: np.ndarray,
+              k11: np.ndarray, fu: FloatArray, fv: FloatArray) -> FloatArray:
+    """Bilinear interpolation of every channel (row) of ``table`` (channels, nodes).
+
+    ``k00, k10, k01, k11`` are each point's corner nodes (``1`` = the next node along u, v)
+    and ``fu, fv`` its fractions: ``(a00 + (a10 - a00) fu) (1 - fv) + (a01 + (a11 - a01) fu)
+    fv`` per channel, gathered channel by channel (1-D takes).  Returns (channels, points).
+
+    Examples
+    --------
+    >>> t = np.array([[0.0, 1.0, 2.0, 3.0]])   # one channel on a 2 x 2 lattice
+    >>> i = np.array([0])
+    >>> _bilinear(t, i, i + 1, i + 2, i + 3, np.array([0.5]), np.array([0.5])).tolist()
+    [[1.5]]
+    """
+    out = np.empty((table.shape[0], fu.size))
+    gv = 1 - fv
+    for c in range(table.shape[0]):
+        g = table[c]
+        a00, a10, a01, a11 = g.take(k00), g.take(k10), g.take(k01), g.take(k11)
+        out[c] = (a00 + (a10 - a00) * fu) * gv + (a01 + (a11 - a01) * fu) * fv
+    return out
 
 
 def _used(i: np.ndarray, lo: int, hi: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -65,6 +65,8 @@ DEM_NODATA = -32767.0
 SIZE_M = 30.0
 DEM_CELL_M = 0.02
 IMAGE_CELL_M = 0.01
+ZLEVEL = 1
+"""Deflate level of the product GeoTIFFs."""
 
 
 def mosaic_id(point: int) -> str:
@@ -110,6 +112,9 @@ def _profile(site: SiteFrame, x0: float, y0: float, shape: tuple[int, int], cell
         "driver": "GTiff", "width": w, "height": h, "count": count, "dtype": dtype,
         "crs": site.crs_wkt, "transform": _transform(site, x0, y0, size_m, cell_m),
         "tiled": True, "blockxsize": 256, "blockysize": 256, "compress": "deflate",
+        # deflate level 1: ~2.5x less CPU than the default 6 for files ~3 % (DEM) to ~30 %
+        # (overhead image) bigger; every location writes both (the dense demo: 395)
+        "zlevel": ZLEVEL,
     }
     if dtype == "float32":
         prof["predictor"] = 3
@@ -217,6 +222,7 @@ def build_location(
     position: tuple[float, float],
     site_drive: tuple[int, int] | None = None,
     options: Sequence[dict[str, Any]] | None = None,
+    clouds: Sequence[tuple[npt.NDArray[Any], npt.NDArray[Any]]] | None = None,
 ) -> dict[str, Any]:
     """Build one location's DEM, overhead image and pyramid from its point clouds.
 
@@ -224,15 +230,20 @@ def build_location(
     ``SiteFrame.to_dict()``, ``position`` the location's site metres, ``options`` one dict of
     :func:`~rovermap.navcam.readers.read_cloud` keyword arguments per file.  Returns the
     product.json dict (``layer_id``, ``dem``, ``info``: the pyramid.json, ...).  Raises
-    :class:`InputError` naming the file when one cannot be read.
+    :class:`InputError` naming the file when one cannot be read.  ``clouds``, when given, are
+    the files' ``(points, intensity)`` already in memory (the caller has just written them:
+    the demo), one per file, used instead of reading the files again; the files still
+    identify the inputs (:func:`input_stamp`).
     """
     root = Path(root)
     sf = SiteFrame.from_dict(site)
     t0 = time.perf_counter()
     pts_l, int_l = [], []
+    if clouds is not None and len(clouds) != len(files):
+        raise InputError(f"location {point}: {len(clouds)} clouds given for {len(files)} files")
     for i, f in enumerate(files):
         kw = dict(options[i]) if options else {}
-        p, inten = read_cloud(f, **kw)
+        p, inten = clouds[i] if clouds is not None else read_cloud(f, **kw)
         pts_l.append(p)
         int_l.append(inten)
     if not pts_l:

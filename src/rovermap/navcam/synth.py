@@ -48,7 +48,7 @@ import numpy.typing as npt
 
 from ..errors import InputError
 
-__all__ = ["hemisphere_rocks", "synthesize_cloud"]
+__all__ = ["hemisphere_rocks", "ring_cells", "synthesize_cloud"]
 
 Field = Callable[[npt.NDArray[np.float64], npt.NDArray[np.float64]], Any]
 
@@ -229,7 +229,10 @@ class _TerrainGrids:
 
     Each ring's grid covers the bounding box of the march samples in that ring (all columns'
     azimuths ``az``, radians from north, at the ring's distances) plus two cells; a point is
-    read from the grid of the ring its distance from the rover falls in.
+    read from the grid of the ring its distance from the rover falls in.  Only the cells a
+    read can touch are evaluated (:func:`ring_cells`: the ring's annulus and, for a partial
+    panorama, its sector, both widened by two cells; about 40 % of a bounding box is outside
+    them); the others are never read and hold 0.
     """
 
     def __init__(self, sample: Sampler, position: tuple[float, float],
@@ -239,6 +242,8 @@ class _TerrainGrids:
         self.outer = np.array([min(r, max_range + 1.0) for r, _ in RINGS])
         self.grids: list[tuple[float, float, float, Any, Any]] = []
         sa, ca = np.sin(az), np.cos(az)
+        width = float(az.max() - az.min()) if az.size else 0.0
+        sector = None if width >= 2 * np.pi - 1e-9 or not az.size else (float(az.min()), width)
         inner = 0.0
         for (_, cell), outer in zip(RINGS, self.outer, strict=True):
             d = np.array([inner, *s[(s > inner) & (s <= outer)], outer])
@@ -249,10 +254,14 @@ class _TerrainGrids:
             nx, ny = int(np.ceil((x1 - x0) / cell)) + 1, int(np.ceil((y1 - y0) / cell)) + 1
             gx = self.px + x0 + np.arange(nx) * cell
             gy = self.py + y1 - np.arange(ny) * cell
-            h, a = sample(*np.meshgrid(gx, gy))
-            self.grids.append((self.px + x0, self.py + y1, cell,
-                               np.asarray(h, dtype=np.float64).reshape(ny, nx),
-                               np.asarray(a, dtype=np.float64).reshape(ny, nx)))
+            mx, my = np.meshgrid(gx, gy)
+            need = ring_cells(x0 + np.arange(nx) * cell, y1 - np.arange(ny) * cell, inner,
+                              float(outer), cell, sector)
+            hg, ag = np.zeros((ny, nx)), np.zeros((ny, nx))
+            h, a = sample(mx[need], my[need])
+            hg[need] = np.asarray(h, dtype=np.float64)
+            ag[need] = np.asarray(a, dtype=np.float64)
+            self.grids.append((self.px + x0, self.py + y1, cell, hg, ag))
             inner = outer
 
     def _read(self, x: npt.ArrayLike, y: npt.ArrayLike, which: int) -> npt.NDArray[np.float64]:
@@ -303,6 +312,38 @@ class _TerrainGrids:
 
     def albedo(self, x: npt.ArrayLike, y: npt.ArrayLike) -> npt.NDArray[np.float64]:
         return self._read(x, y, 1)
+
+
+def ring_cells(cx: npt.NDArray[np.float64], cy: npt.NDArray[np.float64], inner: float,
+               outer: float, cell: float,
+               sector: tuple[float, float] | None = None) -> npt.NDArray[np.bool_]:
+    """Which cells of a ring's grid a bilinear read in the ring can touch: ``(ny, nx)`` bool.
+
+    ``cx`` (nx) and ``cy`` (ny) are the grid's columns and rows in metres from the rover (x
+    east, y north).  A point read from the ring is at a distance in ``[inner, outer]`` and,
+    with ``sector = (lo, width)`` (radians clockwise from north), at an azimuth in
+    ``[lo, lo + width]``; its bilinear corners are within ``sqrt(2) cell`` of it.  So a cell
+    at distance ``D`` and azimuth ``theta = atan2(x, y)`` is needed when ``inner - 2 cell <= D
+    <= outer + 2 cell`` and its azimuth is within ``asin(2 cell / D)`` of the sector (every
+    azimuth when ``D <= 2 cell``).
+
+    Examples
+    --------
+    >>> x, y = np.arange(-3.0, 4.0), np.arange(3.0, -4.0, -1.0)   # rows north to south
+    >>> ring_cells(x, y, 2.0, 2.5, 0.1).astype(int)[3].tolist()   # the row through the rover
+    [0, 1, 0, 0, 0, 1, 0]
+    >>> ring_cells(x, y, 0.0, 5.0, 0.1, (0.0, np.pi / 2)).astype(int)[0].tolist()  # NE only
+    [0, 0, 0, 1, 1, 1, 1]
+    """
+    dist = np.hypot(cx[None, :], cy[:, None])
+    need: npt.NDArray[np.bool_] = (dist >= inner - 2 * cell) & (dist <= outer + 2 * cell)
+    if sector is not None:
+        lo, width = sector
+        rel = (np.arctan2(cx[None, :], cy[:, None]) - lo) % (2 * np.pi)
+        with np.errstate(divide="ignore"):
+            pad = np.where(dist > 2 * cell, np.arcsin(np.minimum(2 * cell / dist, 1.0)), np.pi)
+        need &= (rel <= width + pad) | (rel >= 2 * np.pi - pad)
+    return need
 
 
 def _deck_tangent(camera_height: float) -> Callable[[npt.NDArray[np.float64]], Any]:

@@ -18,9 +18,9 @@ edge tiles are padded (transparent for WebP/PNG, black for JPEG), tiles wholly o
 image are not written.
 
 Memory stays bounded for any image size (the paper's map is 60763 x 129774 pixels): libvips
-streams the image through ``dzsave`` in strips, and inputs libvips cannot read itself (JPEG
-2000, PDS, 16-bit/float needing a stretch, images to reproject, DEMs to shade) are first
-streamed by rasterio in row strips into a temporary 8-bit tiled TIFF next to the output.
+streams the image through ``dzsave`` in strips; GeoTIFFs and raw PDS3 lines it reads itself,
+and everything else (JPEG 2000, floats, images to reproject, DEMs to shade) is decoded in row
+strips by a reader thread while libvips tiles the strips before (:mod:`.stream`).
 dzsave's ``google`` layout writes ``z/y/x``; the tiles are renamed to ``z/x/y`` afterwards
 (renames only, no re-encoding).  Everything is built in a temporary sibling folder that is
 renamed into place at the end, and removed on error, Ctrl-C or SIGTERM
@@ -30,6 +30,7 @@ Modules (one-way dependencies, top to bottom):
 
 * :mod:`.plan`: :class:`PyramidOptions`, CRS planning, levels, disk-space estimate;
 * :mod:`.render`: DEM copy and rendering (hillshade / colour);
+* :mod:`.openjpeg`: single-tile JPEG 2000 codestreams decoded by OpenJPEG in row strips;
 * :mod:`.stream`: GDAL strip streaming, libvips tiling (the read + tile pipeline);
 * :mod:`.builder`: :func:`build_pyramid` (atomic publication of one pyramid);
 * :mod:`.registry`: project layers (:func:`add_image_layer`, :func:`remove_layer`).

@@ -1,31 +1,40 @@
 """Streaming a source into libvips and cutting it into tiles (the read + tile pipeline).
 
-Inputs libvips reads itself (8/16-bit GeoTIFF already in the site grid) go straight in
-(:func:`_vips_direct`).  Anything else (JPEG 2000, PDS3 IMG, floats, reprojections, rendered
-DEMs) is decoded while libvips tiles it: a reader thread reads full-width windows on the
-source's block (codestream tile) rows (:func:`plan_windows`, GDAL decoding with all cores),
-makes them 8-bit (:func:`source_strips`, :func:`dem_strips`) and streams them as one
-uncompressed PNG through a pipe into libvips' sequential PNG loader (:class:`_PngFeed`), so the
-next windows decode while ``dzsave`` cuts the current ones; memory is a few windows plus
-libvips' strip buffers, independent of the image height, and no temporary copy is written.
-``dzsave`` writes the pyramid in strips (``google`` layout, ``z/y/x``), renamed to ``z/x/y``
-afterwards (:func:`_remap`, renames only), and the edge tiles of opaque images get an alpha
-band (:func:`_clear_padding`).  :func:`_build_into` runs it all inside a temporary folder and
-returns the pyramid.json dict.
+Inputs libvips reads itself go straight in (:func:`_vips_direct`): 8/16-bit GeoTIFF already in
+the site grid, and one-band PDS3 images stored as plain lines (``rawload`` of the ``.IMG``,
+layout from its label checked against GDAL, :func:`_pds_raw_layout`; the mapped pages behind
+the rows libvips has read are dropped, :class:`_MappedTrim`).  Anything else (JPEG 2000, other
+PDS3, floats, reprojections, rendered DEMs) is decoded while libvips tiles it: a reader thread
+reads full-width windows on the source's block (codestream tile) rows (:func:`plan_windows`,
+GDAL decoding with all cores; a single-tile JPEG 2000 codestream by one OpenJPEG codec in
+full-width strips, :mod:`.openjpeg`), makes them 8-bit (:func:`source_strips`,
+:func:`dem_strips`) and streams them as one PNG of stored (uncompressed) deflate blocks
+through a pipe into libvips' sequential PNG loader (:class:`_PngFeed`,
+:func:`stored_deflate`: one copy of the pixels), so the next windows decode while ``dzsave``
+cuts the current ones; memory is a few windows plus libvips' strip buffers, independent of the
+image height, and no temporary copy is written.  ``dzsave`` writes the pyramid in strips
+(``google`` layout, ``z/y/x``), renamed to ``z/x/y`` afterwards (:func:`_remap`, renames
+only), and the edge tiles of opaque images get an alpha band (:func:`_clear_padding`).
+:func:`_build_into` runs it all inside a temporary folder and returns the pyramid.json dict.
 """
 
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import fcntl
+import math
+import mmap
 import os
 import queue
+import re
 import select
 import shutil
 import struct
 import threading
 import zlib
 from collections.abc import Callable, Iterator
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -40,6 +49,7 @@ from tqdm import tqdm
 from ..build import InterruptGuard
 from ..errors import DiskSpaceError, InputError, RovermapError
 from ..raster import colour_ramp, hillshade, percentile_limits, quiet_gdal, stretch_to_uint8
+from .openjpeg import open_strips, strip_rows
 from .plan import (
     FORMATS,
     WEBP_EFFORT,
@@ -51,7 +61,8 @@ from .plan import (
 )
 from .render import DEM_NODATA, _copy_dem, _fill_ring
 
-__all__ = ["STRIP_BYTES", "dem_strips", "plan_windows", "png_header", "source_strips"]
+__all__ = ["STRIP_BYTES", "dem_strips", "plan_windows", "png_header", "source_strips",
+           "stored_deflate"]
 
 
 STRIP_BYTES = 16 * 2**20
@@ -60,6 +71,7 @@ STRIP_BYTES = 16 * 2**20
 _IDAT_BYTES = 4 * 2**20  # PNG IDAT chunk payload limit
 _PIPE_BYTES = 2**20  # pipe buffer asked for (Linux F_SETPIPE_SZ; the default maximum)
 _QUEUE_DEPTH = 2  # windows decoded ahead of the one libvips is reading
+_Item = bytes | list[bytes | memoryview] | None  # a chunk (or its pieces) for the pipe; None: end
 
 
 def plan_windows(width: int, height: int, block_height: int, bytes_per_px: int,
@@ -106,45 +118,132 @@ def png_header(width: int, height: int, bands: int) -> bytes:
     return b"\x89PNG\r\n\x1a\n" + _png_chunk(b"IHDR", ihdr)
 
 
+_STORED_MAX = 65535  # bytes of one stored deflate block
+
+
+def stored_deflate(px: npt.NDArray[np.uint8], final: bool) -> npt.NDArray[np.uint8]:
+    """PNG scanlines of ``px`` (``(rows, width, bands)`` uint8, filter type None) as stored
+    ("uncompressed") deflate blocks, in one copy of the pixels.
+
+    Each scanline is ``0x00`` then its ``width * bands`` bytes (``L`` bytes in all); it is
+    cut into ``ceil(L / 65535)`` stored blocks, each a 5-byte header (``BFINAL/BTYPE=00``,
+    ``LEN``, ``NLEN = ~LEN``, little-endian) and its bytes (RFC 1951 section 3.2.4); with
+    ``final`` the very last block has BFINAL set.  The zlib wrapper (header, Adler-32 of the
+    scanlines) is the caller's.
+
+    Examples
+    --------
+    >>> import zlib
+    >>> px = np.arange(24, dtype=np.uint8).reshape(2, 4, 3)
+    >>> raw = zlib.decompress(stored_deflate(px, True).tobytes(), -15)
+    >>> raw == b"\\0" + px[0].tobytes() + b"\\0" + px[1].tobytes()
+    True
+    """
+    rows = px.shape[0]
+    flat = px.reshape(rows, px.shape[1] * px.shape[2])
+    line = flat.shape[1] + 1
+    cuts = [*range(0, line, _STORED_MAX), line]
+    nblk = len(cuts) - 1
+    out = np.empty((rows, line + 5 * nblk), np.uint8)
+    at = 0
+    for j in range(nblk):
+        a, b = cuts[j], cuts[j + 1]
+        n = b - a
+        out[:, at] = 0
+        out[:, at + 1:at + 5] = np.frombuffer(struct.pack("<HH", n, n ^ 0xFFFF), np.uint8)
+        if j == 0:
+            out[:, at + 5] = 0  # filter type None
+            out[:, at + 6:at + 5 + n] = flat[:, :n - 1]
+        else:
+            out[:, at + 5:at + 5 + n] = flat[:, a - 1:b - 1]
+        at += 5 + n
+    if final and rows:
+        out[-1, line + 5 * nblk - 5 - (cuts[-1] - cuts[-2])] = 1
+    return out.reshape(-1)
+
+
+def _adler32(px: npt.NDArray[np.uint8], value: int) -> int:
+    """Running Adler-32 of the scanlines (filter byte 0 + row bytes) of ``px``."""
+    flat = px.reshape(px.shape[0], px.shape[1] * px.shape[2])
+    for row in flat:
+        value = zlib.adler32(row.data, zlib.adler32(b"\0", value))
+    return value
+
+
+def _nodata_mask_only(ds: Any, colour: list[int]) -> bool:
+    """True when the dataset mask of ``colour`` comes from a nodata value alone."""
+    return ds.nodata is not None and all(
+        ds.mask_flag_enums[b - 1] == [MaskFlags.nodata] for b in colour)
+
+
 def source_strips(plan: _Plan, src: Path, stretch: tuple[float, float] | None,
                   alpha: bool, zero_masked: bool = False) -> Iterator[npt.NDArray[np.uint8]]:
     """The source as 8-bit ``(rows, width, bands)`` strips, top to bottom.
 
     Windows of :func:`plan_windows` on the source's block rows; GDAL decodes each with all
-    cores (``GDAL_NUM_THREADS``); a 16-bit source is stretched through a 65536-entry lookup
-    table (the values of :func:`stretch_to_uint8`), a float one by :func:`stretch_to_uint8`;
-    with ``alpha`` the last band is the dataset mask (0 where a float is not finite); with
-    ``zero_masked`` instead, masked pixels are 0 and there is no alpha band (a JPEG pyramid of a
-    0/255 mask: what flattening on black gives, without libvips' float flatten).
+    cores (``GDAL_NUM_THREADS``), except a single-tile JPEG 2000 codestream, which one
+    OpenJPEG codec decodes in full-width strips (:mod:`.openjpeg`, about half GDAL's CPU
+    time); a 16-bit source is stretched through a 65536-entry lookup table (the values of
+    :func:`stretch_to_uint8`), a float one by :func:`stretch_to_uint8`; with ``alpha`` the
+    last band is the dataset mask (0 where a float is not finite; computed from the pixels
+    when it only comes from a nodata value); with ``zero_masked`` instead, masked pixels are 0
+    and there is no alpha band (a JPEG pyramid of a 0/255 mask: what flattening on black
+    gives, without libvips' float flatten); when masked pixels already come out as 0 (nodata
+    0, which the stretch maps to 0) no mask is computed at all.
     """
     ds = plan.ds
     dtype = np.dtype(ds.dtypes[plan.colour[0] - 1])
     lut = None
-    if stretch is not None and dtype.kind in "ui" and dtype.itemsize <= 2:
-        info = np.iinfo(dtype)
+    info = np.iinfo(dtype) if dtype.kind in "ui" else None
+    imin = int(info.min) if info is not None else 0
+    if stretch is not None and info is not None and dtype.itemsize <= 2:
         lut = stretch_to_uint8(np.arange(info.min, info.max + 1, dtype=np.float64), *stretch)
     nb = len(plan.colour) + (1 if alpha and not zero_masked else 0)
-    bh = ds.block_shapes[plan.colour[0] - 1][0] if not plan.warped else 256
-    windows = plan_windows(plan.width, plan.height, bh,
-                           len(plan.colour) * dtype.itemsize + (1 if alpha else 0))
+    nodata_mask = plan.alpha is None and not plan.warped and _nodata_mask_only(ds, plan.colour)
+    nodata = ds.nodata
+    if (alpha and zero_masked and nodata_mask and nodata == 0 and info is not None
+            and (stretch is None or (lut is not None and lut[-imin] == 0))):
+        alpha = False  # masked pixels are 0 already: flattening on black changes nothing
+    opj = open_strips(src, ds) if not plan.warped and (not alpha or nodata_mask) else None
+    if opj is not None:
+        bh = strip_rows(plan.width)
+        windows = plan_windows(plan.width, plan.height, bh, 1, budget=0)
+    else:
+        bh = ds.block_shapes[plan.colour[0] - 1][0] if not plan.warped else 256
+        windows = plan_windows(plan.width, plan.height, bh,
+                               len(plan.colour) * dtype.itemsize + (1 if alpha else 0))
     # a block cache of a few windows: decoded blocks are read once, and GDAL's default keeps
     # them (up to GDAL_CACHEMAX) long after libvips has tiled them
     biggest = max(n for _, n in windows) * plan.width * len(plan.colour) * dtype.itemsize
-    cache_mb = max(64, -(-3 * biggest // 2**20))
-    with rasterio.Env(GDAL_NUM_THREADS="ALL_CPUS", GDAL_CACHEMAX=cache_mb), quiet_gdal():
+    cache_mb = max(64, -(-3 * biggest // 2**20)) if opj is None else 64
+    with contextlib.ExitStack() as stack:
+        if opj is not None:
+            stack.enter_context(opj)
+        stack.enter_context(rasterio.Env(GDAL_NUM_THREADS="ALL_CPUS", GDAL_CACHEMAX=cache_mb))
+        stack.enter_context(quiet_gdal())
         for r0, nr in windows:
             win = rasterio.windows.Window(0, r0, plan.width, nr)
+            m: npt.NDArray[np.uint8] | None = None
             try:
-                a = ds.read(plan.colour, window=win)
-                m = ds.dataset_mask(window=win) if alpha else None
-            except rasterio.errors.RasterioError as exc:
+                if opj is not None:
+                    a = opj.read(plan.colour, r0, nr, dtype)
+                else:
+                    a = ds.read(plan.colour, window=win)
+                if alpha and nodata_mask and opj is not None:
+                    m = np.where((a != nodata).any(axis=0), 255, 0).astype(np.uint8)
+                elif alpha:
+                    m = ds.dataset_mask(window=win)
+            except (rasterio.errors.RasterioError, OSError) as exc:
                 raise _read_error(src, exc) from exc
             if lut is not None:
-                a = lut[a.astype(np.int64) - info.min if dtype.kind == "i" else a]
+                a = lut[a.astype(np.int64) - imin if dtype.kind == "i" else a]
             elif stretch is not None:
                 if m is not None and a.dtype.kind == "f":
                     m = np.where(np.isfinite(a).all(axis=0), m, 0).astype(np.uint8)
                 a = stretch_to_uint8(a, *stretch)
+            if nb == 1 and m is None:
+                yield a.reshape(nr, plan.width, 1)  # (1, rows, width): already contiguous
+                continue
             out = np.empty((nr, plan.width, nb), np.uint8)
             out[..., :a.shape[0]] = np.moveaxis(a, 0, -1)
             if m is not None and zero_masked:
@@ -195,7 +294,7 @@ class _PngFeed:
         self.width, self.height, self.bands, self._strips = width, height, bands, strips
         self.error: BaseException | None = None
         self._stop = threading.Event()
-        self._queue: queue.Queue[bytes | None] = queue.Queue(maxsize=_QUEUE_DEPTH)
+        self._queue: queue.Queue[_Item] = queue.Queue(maxsize=_QUEUE_DEPTH)
         self._bar = tqdm(total=height, unit="row", desc=desc, disable=not progress,
                          leave=False)
         rfd, self._wfd = os.pipe()
@@ -221,7 +320,7 @@ class _PngFeed:
             raise RuntimeError("the PNG stream does not match the source")
         return im
 
-    def _put(self, item: bytes | None) -> bool:
+    def _put(self, item: _Item) -> bool:
         while not self._stop.is_set():
             try:
                 self._queue.put(item, timeout=0.1)
@@ -231,28 +330,34 @@ class _PngFeed:
         return False
 
     def _read(self) -> None:
-        comp = zlib.compressobj(0)
-        done = 0
+        done, adler = 0, 1
         try:
+            if not self._put(_png_chunk(b"IDAT", b"\x78\x01")):  # the zlib header
+                return
             for px in self._strips:
                 if self._stop.is_set():
                     return
                 nr = px.shape[0]
                 if px.shape[1:] != (self.width, self.bands) or done + nr > self.height:
                     raise RuntimeError(f"strip of shape {px.shape} at row {done}")
-                rows = np.empty((nr, self.width * self.bands + 1), np.uint8)
-                rows[:, 0] = 0  # PNG filter type None
-                rows[:, 1:] = px.reshape(nr, -1)
-                del px
                 done += nr
-                data = comp.compress(rows.data.cast("B"))
-                del rows
-                if done == self.height:
-                    data += comp.flush()
-                for i in range(0, len(data), _IDAT_BYTES):
-                    if not self._put(_png_chunk(b"IDAT", data[i:i + _IDAT_BYTES])):
+                data = stored_deflate(px, done == self.height)
+                adler = _adler32(px, adler)
+                del px
+                view = data.data.cast("B")
+                tail = struct.pack(">I", adler) if done == self.height else b""
+                for i in range(0, len(view), _IDAT_BYTES):
+                    part = view[i:i + _IDAT_BYTES]
+                    last = i + _IDAT_BYTES >= len(view)
+                    body: list[bytes | memoryview] = [part, tail] if last and tail else [part]
+                    crc = zlib.crc32(b"IDAT")
+                    for b in body:
+                        crc = zlib.crc32(b, crc)
+                    size = sum(len(b) for b in body)
+                    if not self._put([struct.pack(">I", size) + b"IDAT", *body,
+                                      struct.pack(">I", crc)]):
                         return
-                del data
+                del data, view
                 self._bar.update(nr)
             if done != self.height:
                 raise RuntimeError(f"strips end at row {done} of {self.height}")
@@ -272,16 +377,17 @@ class _PngFeed:
                     continue
                 if item is None:
                     return
-                view, off = memoryview(item), 0
-                while off < len(view):
-                    if self._stop.is_set():
-                        return
-                    if not select.select([], [fd], [], 0.1)[1]:
-                        continue
-                    try:
-                        off += os.write(fd, view[off:off + _PIPE_BYTES])
-                    except BlockingIOError:
-                        continue
+                for buf in [item] if isinstance(item, bytes) else item:
+                    view, off = memoryview(buf).cast("B"), 0
+                    while off < len(view):
+                        if self._stop.is_set():
+                            return
+                        if not select.select([], [fd], [], 0.1)[1]:
+                            continue
+                        try:
+                            off += os.write(fd, view[off:off + _PIPE_BYTES])
+                        except BlockingIOError:
+                            continue
         except BrokenPipeError:
             pass  # libvips stopped reading (an error or Ctrl-C there is reported by dzsave)
         except BaseException as exc:
@@ -306,20 +412,35 @@ def _stretch_limits(ds: Any, colour: list[int]) -> tuple[float, float]:
 
     GDAL's JP2OpenJPEG reads reduced resolution levels of a tiled codestream very slowly in
     this build (minutes for 16 Mpx), so :func:`percentile_limits` reading a decimated overview
-    is replaced by up to 9 full-resolution blocks on a 3 x 3 grid (every 4th pixel of each).
+    is replaced by up to 9 full-resolution blocks on a 3 x 3 grid (every 4th pixel of each),
+    of a single-tile codestream decoded by one OpenJPEG codec (:mod:`.openjpeg`).
     """
     if ds.driver != "JP2OpenJPEG":
         return percentile_limits(ds, colour)
     bh, bw = ds.block_shapes[colour[0] - 1]
     bh, bw = min(bh, 1024, ds.height), min(bw, 1024, ds.width)
-    vals = []
-    for fy in (0.1, 0.5, 0.9):
-        for fx in (0.1, 0.5, 0.9):
-            r0 = min(ds.height - bh, int(fy * ds.height) // bh * bh)
-            c0 = min(ds.width - bw, int(fx * ds.width) // bw * bw)
-            win = rasterio.windows.Window(c0, r0, bw, bh)
-            a = ds.read(colour, window=win, masked=True)[:, ::4, ::4]
-            vals.append(np.ma.compressed(a).astype(np.float64))
+    blocks = [(min(ds.height - bh, int(fy * ds.height) // bh * bh),
+               min(ds.width - bw, int(fx * ds.width) // bw * bw))
+              for fy in (0.1, 0.5, 0.9) for fx in (0.1, 0.5, 0.9)]
+    vals: list[npt.NDArray[np.float64]] = []
+    opj = open_strips(Path(ds.name), ds) if ds.nodata is None and all(
+        ds.mask_flag_enums[b - 1] == [MaskFlags.all_valid] for b in colour) else None
+    if opj is not None:  # the same pixels, without GDAL's per-block codec
+        with opj:
+            for r0, c0 in blocks:
+                a = opj.read(colour, r0, bh, ds.dtypes[colour[0] - 1], c0, bw)[:, ::4, ::4]
+                vals.append(a.reshape(-1).astype(np.float64))
+    else:  # codestream tiles decoded on all cores: one dataset handle per thread
+        def _part(part: list[tuple[int, int]]) -> list[npt.NDArray[np.float64]]:
+            with quiet_gdal(), rasterio.open(ds.name) as h:
+                return [np.ma.compressed(h.read(colour, window=rasterio.windows.Window(
+                    c0, r0, bw, bh), masked=True)[:, ::4, ::4]).astype(np.float64)
+                    for r0, c0 in part]
+
+        n = max(1, min(len(blocks), os.cpu_count() or 1))
+        with ThreadPoolExecutor(n) as pool:
+            for got in pool.map(_part, [blocks[i::n] for i in range(n)]):
+                vals.extend(got)
     v = np.concatenate(vals)
     v = v[np.isfinite(v)]
     if v.size == 0:
@@ -347,7 +468,7 @@ def _stream_source(plan: _Plan, src: Path, progress: bool, jpeg: bool = False
     if dtype != np.uint8:
         try:
             stretch = _stretch_limits(ds, plan.colour)
-        except rasterio.errors.RasterioError as exc:
+        except (rasterio.errors.RasterioError, OSError) as exc:
             raise _read_error(src, exc) from exc
     alpha = _needs_alpha(plan)
     zero = jpeg and plan.alpha is None  # nodata / mask only: 0 or 255
@@ -364,16 +485,152 @@ def _stream_source(plan: _Plan, src: Path, progress: bool, jpeg: bool = False
     return feed, im, {"stretch": list(stretch)} if stretch is not None else {}
 
 
-def _vips_direct(src: Path, plan: _Plan) -> tuple[pyvips.Image, dict[str, Any]] | None:
-    """The source straight into libvips (8/16-bit GeoTIFF in the site grid), or None."""
+_LABEL_BYTES = 256 * 1024  # an attached PDS3 label is read from at most this many bytes
+
+
+def _pds_value(text: str, key: str) -> str | None:
+    m = re.search(rf"^\s*{re.escape(key)}\s*=\s*(.+?)\s*$", text, re.MULTILINE)
+    return m.group(1) if m else None
+
+
+def _pds_raw_layout(src: Path, ds: Any) -> tuple[int, str, bool] | None:
+    """``(offset, libvips format, big_endian)`` of a one-band PDS3 image stored as plain
+    lines in ``src`` itself (attached label, no line prefix/suffix), or None.
+
+    From the label: ``^IMAGE`` (a record number, times ``RECORD_BYTES``, or ``n <BYTES>``),
+    ``SAMPLE_BITS`` 8/16 and ``SAMPLE_TYPE`` (MSB unless it says LSB); then checked against
+    GDAL's own reading of the first, middle and last lines, so any layout this does not
+    understand falls back to reading through GDAL.
+    """
+    if (ds.driver != "PDS" or ds.count != 1 or ds.dtypes[0] not in ("uint8", "uint16")
+            or Path(ds.files[0]).resolve() != src.resolve()):
+        return None
+    try:
+        with open(src, "rb") as f:
+            head = f.read(_LABEL_BYTES).decode("latin-1")
+        size = src.stat().st_size
+    except OSError:
+        return None
+    end = re.search(r"^\s*END\s*$", head, re.MULTILINE)
+    if not head.lstrip().startswith(("PDS_VERSION_ID", "ODL_VERSION_ID")) or end is None:
+        return None
+    label = re.sub(r"/\*.*?\*/", "", head[:end.start()])
+    obj = re.search(r"^\s*OBJECT\s*=\s*IMAGE\s*$(.*?)^\s*END_OBJECT\s*=\s*IMAGE\s*$",
+                    label, re.MULTILINE | re.DOTALL)
+    ptr, rec = _pds_value(label, "^IMAGE"), _pds_value(label, "RECORD_BYTES")
+    if obj is None or ptr is None:
+        return None
+    img = obj.group(1)
+    bits, stype = _pds_value(img, "SAMPLE_BITS"), (_pds_value(img, "SAMPLE_TYPE") or "")
+    if any(int(_pds_value(img, k) or "0") != 0 for k in ("LINE_PREFIX_BYTES",
+                                                          "LINE_SUFFIX_BYTES")):
+        return None
+    if (_pds_value(img, "BANDS") or "1") != "1" or bits not in ("8", "16"):
+        return None
+    m = re.fullmatch(r"(\d+)\s*(<BYTES>)?", ptr)
+    if m is None:
+        return None  # a detached ("FILE", n) pointer: read through GDAL
+    if m.group(2):
+        offset = int(m.group(1)) - 1
+    elif rec is not None and rec.isdigit():
+        offset = (int(m.group(1)) - 1) * int(rec)
+    else:
+        return None
+    item = int(bits) // 8
+    big = "LSB" not in stype.upper() and "PC_" not in stype.upper() and item == 2
+    if (item == 1) != (ds.dtypes[0] == "uint8") or offset + ds.width * ds.height * item > size:
+        return None
+    dt = np.dtype(">u2" if big else "<u2") if item == 2 else np.dtype(np.uint8)
+    try:
+        for row in sorted({0, ds.height // 2, ds.height - 1}):
+            gdal = ds.read(1, window=rasterio.windows.Window(0, row, ds.width, 1))[0]
+            raw = np.fromfile(src, dt, ds.width, offset=offset + row * ds.width * item)
+            if not np.array_equal(gdal, raw):
+                return None
+    except (rasterio.errors.RasterioError, OSError, ValueError):
+        return None
+    return offset, "uchar" if item == 1 else "ushort", big
+
+
+class _MappedTrim:
+    """Keep the resident pages of libvips' mapping of a raw file bounded.
+
+    libvips maps a raw file whole (``rawload``); pages it has read stay resident (and count
+    as the process's memory) until unmapped.  :meth:`update` (the dzsave progress, 0..1)
+    drops the pages more than ``margin`` bytes behind the rows libvips has reached
+    (``madvise(MADV_DONTNEED)``: the mapping is read-only and file-backed, so a page touched
+    again is simply read back from the page cache).  dzsave's progress counts the pixels of
+    every pyramid level, so the rows read are ``min(1, fraction * ahead)`` of the image, with
+    ``ahead`` the pyramid's pixels over the full-resolution level's (about 4/3).
+    """
+
+    def __init__(self, path: Path, offset: int, nbytes: int, ahead: float = 1.0,
+                 margin: int = 16 * 2**20, step: int = 16 * 2**20) -> None:
+        self.path, self.offset, self.nbytes = str(path.resolve()), offset, nbytes
+        self.ahead, self.margin, self.step, self.done = ahead, margin, step, 0
+        self._maps: list[tuple[int, int, int]] | None = None
+        self._madvise: Any = None
+
+    def _mappings(self) -> list[tuple[int, int, int]]:
+        """(start, end, file offset) of this file's mappings in this process."""
+        out = []
+        with contextlib.suppress(OSError), open("/proc/self/maps", encoding="utf-8",
+                                                errors="replace") as f:
+            for line in f:
+                parts = line.split(maxsplit=5)
+                if len(parts) == 6 and parts[5].strip() == self.path:
+                    a, b = (int(x, 16) for x in parts[0].split("-"))
+                    out.append((a, b, int(parts[2], 16)))
+        return out
+
+    def update(self, fraction: float) -> None:
+        upto = self.offset + int(min(1.0, fraction * self.ahead) * self.nbytes) - self.margin
+        if upto - self.done < self.step:
+            return
+        if self._maps is None:
+            self._maps = self._mappings()
+            try:
+                libc = ctypes.CDLL(None, use_errno=True)
+                self._madvise = libc.madvise
+                self._madvise.argtypes = [ctypes.c_void_p, ctypes.c_size_t, ctypes.c_int]
+            except (OSError, AttributeError):
+                self._maps = []
+        page = mmap.PAGESIZE
+        for start, end, foff in self._maps:
+            a = start + max(0, self.done - foff)
+            b = min(end, start + max(0, upto - foff))
+            a, b = a // page * page, b // page * page
+            if b > a:
+                self._madvise(a, b - a, 4)  # MADV_DONTNEED
+        self.done = upto
+
+
+def _vips_direct(src: Path, plan: _Plan, jpeg: bool = False
+                 ) -> tuple[pyvips.Image, dict[str, Any], _MappedTrim | None] | None:
+    """The source straight into libvips (8/16-bit GeoTIFF, or one-band PDS3 raw lines, in
+    the site grid), or None.  A raw PDS3 image is mapped by libvips (``rawload``), with a
+    :class:`_MappedTrim` to keep its resident pages bounded.  For ``jpeg`` tiles a nodata
+    value of 0 needs no alpha band (flattening on black gives the same pixels)."""
     ds = plan.ds
     dtype = ds.dtypes[plan.colour[0] - 1]
-    if plan.warped or ds.driver != "GTiff" or dtype not in ("uint8", "uint16"):
+    if plan.warped or ds.driver not in ("GTiff", "PDS") or dtype not in ("uint8", "uint16"):
         return None
     if any(c == ColorInterp.palette for c in ds.colorinterp):
         return None
+    trim = None
     try:
-        im = pyvips.Image.new_from_file(str(src), access="sequential", fail_on="error")
+        if ds.driver == "PDS":
+            layout = _pds_raw_layout(src, ds)
+            if layout is None:
+                return None
+            offset, vfmt, big = layout
+            im = pyvips.Image.rawload(str(src), ds.width, ds.height, 1, offset=offset,
+                                      format=vfmt, interpretation="b-w")
+            if big:
+                im = im.byteswap()
+            trim = _MappedTrim(src, offset, ds.width * ds.height * (1 if vfmt == "uchar" else 2))
+        else:
+            im = pyvips.Image.new_from_file(str(src), access="sequential", fail_on="error")
     except pyvips.Error:
         return None
     if (im.width, im.height, im.bands) != (ds.width, ds.height, ds.count):
@@ -386,7 +643,7 @@ def _vips_direct(src: Path, plan: _Plan) -> tuple[pyvips.Image, dict[str, Any]] 
         if len(plan.colour) > 1:
             colour = colour.bandjoin([im[b - 1] for b in plan.colour[1:]])
     alpha = im[plan.alpha - 1] if plan.alpha is not None else None
-    if ds.nodata is not None and alpha is None:
+    if ds.nodata is not None and alpha is None and not (jpeg and ds.nodata == 0):
         nod = (colour == ds.nodata)
         nod = nod.bandand() if nod.bands > 1 else nod
         alpha = nod.ifthenelse(0, 255).cast("uchar")
@@ -399,7 +656,7 @@ def _vips_direct(src: Path, plan: _Plan) -> tuple[pyvips.Image, dict[str, Any]] 
         extra["stretch"] = [lo, hi]
     interp = "srgb" if colour.bands == 3 else "b-w"
     out = colour if alpha is None else colour.bandjoin(alpha)
-    return out.copy(interpretation=interp), extra
+    return out.copy(interpretation=interp), extra, trim
 
 
 def _finish_bands(im: pyvips.Image, fmt: str) -> pyvips.Image:
@@ -449,7 +706,8 @@ def _clear_padding(root: Path, width: int, height: int, tile_size: int, zmax: in
 
 def _dzsave(im: pyvips.Image, out: Path, fmt: str, quality: int | None, tile_size: int,
             guard: InterruptGuard, desc: str, progress: bool,
-            on_progress: Callable[[float], None] | None) -> None:
+            on_progress: Callable[[float], None] | None,
+            on_fraction: Callable[[float], None] | None = None) -> None:
     ext, q0 = FORMATS[fmt]
     q = quality if quality is not None else q0
     opts = [f"Q={q}"] if q is not None else []
@@ -465,6 +723,8 @@ def _dzsave(im: pyvips.Image, out: Path, fmt: str, quality: int | None, tile_siz
             if pct > state["last"]:
                 bar.update(pct - state["last"])
                 state["last"] = pct
+            if on_fraction is not None:
+                on_fraction(pct / 100.0)
             if on_progress is not None:
                 on_progress(pct / 100.0)
         except BaseException as exc:  # re-raised after the kill
@@ -528,6 +788,7 @@ def _build_into(src: Path, tmp: Path, plan: _Plan, opts: PyramidOptions,
     dem_style, progress = opts.dem_style, opts.progress
     extra: dict[str, Any] = {}
     feed: _PngFeed | None = None
+    trim: _MappedTrim | None = None
     try:
         if kind == "dem":
             dem_path = dem_tmp if dem_tmp is not None else tmp / "_dem.tif"
@@ -539,18 +800,22 @@ def _build_into(src: Path, tmp: Path, plan: _Plan, opts: PyramidOptions,
             im = feed.image().copy(interpretation="srgb" if nb == 4 else "b-w")
             extra["_dem"] = {"min": zmin, "max": zmax}
         else:
-            got = _vips_direct(src, plan)
+            got = _vips_direct(src, plan, fmt == "jpeg")
             if got is None:
                 feed, im, extra = _stream_source(plan, src, progress, fmt == "jpeg")
             else:
-                im, extra = got
+                im, extra, trim = got
         im = _finish_bands(im, fmt)
         im_bands = im.bands
         zmax = max_zoom_for(plan.width, plan.height, tile_size)
+        if trim is not None:  # dzsave's progress counts the pixels of every level
+            trim.ahead = sum(math.prod(level_shape(plan.width, plan.height, zmax, z))
+                             for z in range(zmax + 1)) / (plan.width * plan.height)
         with InterruptGuard() as guard:
             try:
                 _dzsave(im, tmp / "_google", fmt, quality, tile_size, guard,
-                        f"tiling {src.name}", progress, opts.on_progress)
+                        f"tiling {src.name}", progress, opts.on_progress,
+                        trim.update if trim is not None else None)
             except pyvips.Error:
                 if feed is not None:
                     feed.reraise()  # the reader's error (truncated file, ...) comes first
