@@ -199,6 +199,7 @@ def _build_tiles(root: Path, point: int, overhead: Path, site: SiteFrame) -> dic
     mosaic, extent relative to the location), published with a pending marker that
     :func:`register` settles (:mod:`rovermap.build`)."""
     from ..pyramid import PyramidOptions, build_pyramid
+    from ..pyramid.plan import MOSAIC_WEBP_EFFORT
 
     build = new_build_id()
     lid = mosaic_id(point)
@@ -208,7 +209,7 @@ def _build_tiles(root: Path, point: int, overhead: Path, site: SiteFrame) -> dic
                "product": f"navcam/{int(point)}/product.json"}
     return build_pyramid(overhead, dest, PyramidOptions(
         fmt="webp", site=site, pixel_size=IMAGE_CELL_M, origin=(-SIZE_M / 2, SIZE_M / 2),
-        progress=False, build=build, pending=pending,
+        progress=False, build=build, pending=pending, effort=MOSAIC_WEBP_EFFORT,
         overrides={"kind": "mosaic", "extent": [-SIZE_M / 2, -SIZE_M / 2, SIZE_M / 2, SIZE_M / 2],
                    "source": f"navcam/{int(point)}/overhead.tif"}))
 

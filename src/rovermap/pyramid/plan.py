@@ -33,6 +33,7 @@ if TYPE_CHECKING:
 __all__ = [
     "FORMATS",
     "GDAL_CACHE_MB",
+    "MOSAIC_WEBP_EFFORT",
     "WEBP_EFFORT",
     "PyramidOptions",
     "default_site",
@@ -51,6 +52,12 @@ FORMATS: dict[str, tuple[str, int | None]] = {
 WEBP_EFFORT = 2
 """libwebp effort (0 fastest .. 6 smallest); libvips' default 4 is ~2x slower for ~5% smaller
 tiles, which for the paper's 7.89-gigapixel map is an hour of CPU."""
+
+MOSAIC_WEBP_EFFORT = 0
+"""Effort for Navcam mosaic pyramids (:mod:`rovermap.navcam.products`): measured on a demo
+3000 x 3000 grey+alpha overhead image, effort 0 takes 0.84-0.91 CPU s against 1.14-1.49 at
+effort 2, for 15 % larger tiles (0.30 against 0.26 MB a mosaic): a dense campaign builds
+hundreds of small pyramids, and their bytes are few."""
 
 _BYTES_PER_PIXEL = {"webp": 0.5, "jpeg": 0.75, "png": 1.0}  # png: per band
 _STRIP_BYTES = 64 * 2**20  # rasterio strip budget (bytes per read)
@@ -100,6 +107,8 @@ class PyramidOptions:
     build: str | None = None
     overrides: Mapping[str, Any] | None = field(default=None, compare=False)
     pending: Mapping[str, Any] | None = field(default=None, compare=False)
+    effort: int | None = None
+    """libwebp effort 0..6 for WebP tiles (None: :data:`WEBP_EFFORT`)."""
 
     def __post_init__(self) -> None:
         if self.fmt not in FORMATS:
@@ -112,6 +121,8 @@ class PyramidOptions:
             raise InputError(f"unknown DEM style {self.dem_style!r} (hillshade or colour)")
         if self.quality is not None and not (1 <= self.quality <= 100):
             raise InputError(f"quality must be 1..100, not {self.quality}")
+        if self.effort is not None and not (0 <= self.effort <= 6):
+            raise InputError(f"WebP effort must be 0..6, not {self.effort}")
         object.__setattr__(self, "tile_size", int(self.tile_size))
 
     @property

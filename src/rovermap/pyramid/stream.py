@@ -670,7 +670,7 @@ def _finish_bands(im: pyvips.Image, fmt: str) -> pyvips.Image:
 
 
 def _clear_padding(root: Path, width: int, height: int, tile_size: int, zmax: int, fmt: str,
-                   quality: int | None) -> None:
+                   quality: int | None, effort: int = WEBP_EFFORT) -> None:
     """Give the edge tiles of an opaque pyramid an alpha band: 0 past the image edge.
 
     Only the last tile column and row of each level are re-encoded (a few hundred tiles for
@@ -678,7 +678,7 @@ def _clear_padding(root: Path, width: int, height: int, tile_size: int, zmax: in
     """
     ext, q0 = FORMATS[fmt]
     q = quality if quality is not None else q0
-    opts: dict[str, Any] = {"Q": q, "effort": WEBP_EFFORT} if fmt == "webp" else {}
+    opts: dict[str, Any] = {"Q": q, "effort": effort} if fmt == "webp" else {}
     ts = tile_size
     for z in range(zmax + 1):
         lw, lh = level_shape(width, height, zmax, z)
@@ -707,12 +707,13 @@ def _clear_padding(root: Path, width: int, height: int, tile_size: int, zmax: in
 def _dzsave(im: pyvips.Image, out: Path, fmt: str, quality: int | None, tile_size: int,
             guard: InterruptGuard, desc: str, progress: bool,
             on_progress: Callable[[float], None] | None,
-            on_fraction: Callable[[float], None] | None = None) -> None:
+            on_fraction: Callable[[float], None] | None = None,
+            effort: int = WEBP_EFFORT) -> None:
     ext, q0 = FORMATS[fmt]
     q = quality if quality is not None else q0
     opts = [f"Q={q}"] if q is not None else []
     if fmt == "webp":
-        opts.append(f"effort={WEBP_EFFORT}")
+        opts.append(f"effort={effort}")
     suffix = f".{ext}" + (f"[{','.join(opts)}]" if opts else "")
     bar = tqdm(total=100, unit="%", desc=desc, disable=not progress, leave=False)
     state = {"last": 0}
@@ -785,6 +786,7 @@ def _build_into(src: Path, tmp: Path, plan: _Plan, opts: PyramidOptions,
     """Read ``src`` through ``plan`` and tile it into the folder ``tmp``; return pyramid.json's
     dict (without the ``dem`` entry: a DEM's range is under the private key ``_dem``)."""
     kind, fmt, quality, tile_size = opts.kind, opts.fmt, opts.quality, opts.tile_size
+    effort = WEBP_EFFORT if opts.effort is None else opts.effort
     dem_style, progress = opts.dem_style, opts.progress
     extra: dict[str, Any] = {}
     feed: _PngFeed | None = None
@@ -815,7 +817,7 @@ def _build_into(src: Path, tmp: Path, plan: _Plan, opts: PyramidOptions,
             try:
                 _dzsave(im, tmp / "_google", fmt, quality, tile_size, guard,
                         f"tiling {src.name}", progress, opts.on_progress,
-                        trim.update if trim is not None else None)
+                        trim.update if trim is not None else None, effort)
             except pyvips.Error:
                 if feed is not None:
                     feed.reraise()  # the reader's error (truncated file, ...) comes first
@@ -831,7 +833,7 @@ def _build_into(src: Path, tmp: Path, plan: _Plan, opts: PyramidOptions,
     ext = FORMATS[fmt][0]
     _remap(tmp / "_google", tmp, ext, zmax)
     if fmt != "jpeg" and im_bands in (1, 3):
-        _clear_padding(tmp, plan.width, plan.height, tile_size, zmax, fmt, quality)
+        _clear_padding(tmp, plan.width, plan.height, tile_size, zmax, fmt, quality, effort)
     if fmt == "jpeg":
         bands = 3 if len(plan.colour) >= 3 or (kind == "dem" and dem_style == "colour") else 1
     elif fmt == "webp":
