@@ -13,8 +13,26 @@ and the two backends' ratio.
                                         [--quick] [--pg URL]
 
 PostgreSQL: ``--pg URL`` or ``$ROVERMAP_TEST_PG`` (``.ci/run`` starts one); without it the
-PostgreSQL half is skipped, saying so.  Cold overlay plans (issue 11, 64 connections) need a
-project with Navcam mosaics and are measured by ``benchmarks/overlay.py``, not here.
+PostgreSQL half is skipped, saying so.
+
+Third part, cold overlay plans: one fresh `rovermap serve` on a project with many Navcam
+mosaics (default: ``benchmarks/overlay.py``'s synthetic 320 mosaics in 200 x 200 m, generated
+once into /tmp/rovermap-overlay-bench and reused; ``--plans-project DIR``: e.g. a copy of the
+demo site) answers ``GET /api/overlay`` for every map tile of ``benchmarks/overlay.py``'s view
+sequence, each once, over 64 connections (target p99 < 200 ms, none over 1 s; issue 11
+measured p99 1.58 s and 24 over 2 s); and, on another fresh server, 8 browsers of 8
+connections each touring those tiles together (the same plans asked for at once are computed
+once).  Beside them, in the same run: the cold pass over one connection on a fresh server
+(what one plan costs alone; the reference of the ratios), the 64-connection pass with 64 plans
+computed at once (``ROVERMAP_OVERLAY_PLANS_AT_ONCE=64``, the previous concurrency; the default
+computes one at a time, overlay/plan.py), with the masks preloaded at server start (a
+background warm-up, ``ROVERMAP_OVERLAY_PRELOAD=0`` turns it off: passes are run without it,
+with it from the start, and after the server has been up 3 s), the warm pass over 64, and,
+in this process, the CPU time of the 137 cold plans against the straightforward reference
+of tests/overlay/test_exact.py (same plans asserted).
+
+    .venv/bin/python benchmarks/team.py --plans-only      # only the third part
+    .venv/bin/python benchmarks/team.py --no-plans        # only the first two
 """
 
 from __future__ import annotations
@@ -22,7 +40,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import contextlib
-import json
+import importlib.util
 import os
 import random
 import subprocess
@@ -31,20 +49,35 @@ import tempfile
 import time
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import httpx
 import numpy as np
+import uvloop
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from tests.conftest import free_port, make_project  # noqa: E402
+from tests.conftest import free_port, make_project, running_server  # noqa: E402
 
 from rovermap import corrections  # noqa: E402
 from rovermap.db import accounts  # noqa: E402
 from rovermap.project import Project  # noqa: E402
 
 PASSWORD = "benchmark password"
+
+
+def cpu_seconds(pids: list[int]) -> float:
+    """CPU time (user + system) the processes ``pids`` have used so far (Linux /proc)."""
+    total = 0
+    for pid in pids:
+        with contextlib.suppress(OSError):
+            fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+            total += int(fields[11]) + int(fields[12])
+    return total / os.sysconf("SC_CLK_TCK")
+
+
+SERVER_PIDS: list[int] = []
 
 
 @contextlib.contextmanager
@@ -70,6 +103,7 @@ def servers(root: Path, n: int, db: str | None) -> Iterator[list[str]]:
                 if time.monotonic() > deadline:
                     raise RuntimeError(f"server {u} did not start")
                 time.sleep(0.1)
+        SERVER_PIDS[:] = [p.pid for p in procs]
         yield urls
     finally:
         for p in procs:
@@ -102,7 +136,7 @@ async def run(urls: list[str], editors: int, viewers: int, duration: float) -> d
 
     sessions: dict[str, httpx.Cookies] = {}
     for base in urls:  # one viewer session per server, shared by its viewers' streams
-        async with httpx.AsyncClient(base_url=base, headers={"Origin": base}) as c:
+        async with httpx.AsyncClient(base_url=base, headers={"Origin": base}, timeout=60) as c:
             await login(c, "viewer")
             sessions[base] = c.cookies
 
@@ -112,12 +146,15 @@ async def run(urls: list[str], editors: int, viewers: int, duration: float) -> d
                                      limits=limits, cookies=sessions[base]) as c, \
                 c.stream("GET", "/api/stream") as r:
             ready.set()
-            async for line in r.aiter_lines():
-                if line.startswith("data:"):
-                    d = json.loads(line[5:])
-                    ev = d.get("event")
-                    if ev:
-                        received.append((ev["id"], time.perf_counter()))
+            buf = b""
+            # parsed as cheaply as possible (one client process plays 200 browsers): a
+            # correction message is "id: <version>.<...>\nevent: correction\ndata: {...}"
+            async for chunk in r.aiter_raw():
+                now = time.perf_counter()
+                *msgs, buf = (buf + chunk).split(b"\n\n")
+                for m in msgs:
+                    if m.startswith(b"id: ") and b"\nevent: correction\n" in m:
+                        received.append((int(m[4:m.index(b".")]), now))
 
     async def editor(k: int, ready: asyncio.Event) -> None:
         nonlocal conflicts
@@ -158,8 +195,10 @@ async def run(urls: list[str], editors: int, viewers: int, duration: float) -> d
     etasks = [asyncio.create_task(editor(k, eready[k])) for k in range(editors)]
     await asyncio.wait_for(asyncio.gather(*(e.wait() for e in eready)), 300)
     start.set()
+    cpu0, own0 = cpu_seconds(SERVER_PIDS), time.process_time()
     await asyncio.sleep(duration)
     stop.set()
+    cpu1, own1 = cpu_seconds(SERVER_PIDS), time.process_time()
     await asyncio.gather(*etasks)
     until = time.perf_counter() + 15  # the last events reach the viewers (a loaded machine)
     while time.perf_counter() < until and \
@@ -176,7 +215,8 @@ async def run(urls: list[str], editors: int, viewers: int, duration: float) -> d
     dup = sum(1 for n in per_event.values() if n > viewers)
     if dup:
         print(f"  {dup} events delivered more than once to some viewer", flush=True)
-    return {"acked": acked, "lat": lat, "conflicts": conflicts, "deliveries": deliveries}
+    return {"acked": acked, "lat": lat, "conflicts": conflicts, "deliveries": deliveries,
+            "server_cpu": cpu1 - cpu0, "client_cpu": own1 - own0, "duration": duration}
 
 
 def one_backend(label: str, db: str | None, args: argparse.Namespace) -> dict[str, float]:
@@ -196,7 +236,7 @@ def one_backend(label: str, db: str | None, args: argparse.Namespace) -> dict[st
             if old is not None:
                 os.environ["ROVERMAP_DB"] = old
         with servers(root, 2, db) as urls:
-            res = asyncio.run(run(urls, args.editors, args.viewers, args.duration))
+            res = uvloop.run(run(urls, args.editors, args.viewers, args.duration))
         log = {e.id: e for e in corrections.events(Project(root, db=db or "sqlite"))}
     acked: dict[int, tuple[int, float, float]] = res["acked"]  # type: ignore[assignment]
     lost = [i for i, (pt, x, y) in acked.items()
@@ -213,7 +253,206 @@ def one_backend(label: str, db: str | None, args: argparse.Namespace) -> dict[st
           f"{out['lost']}  correction p50 {out['p50']:6.1f} ms p99 {out['p99']:6.1f} ms  "
           f"SSE p50 {out['sse_p50']:6.1f} ms p99 {out['sse_p99']:6.1f} ms  delivered "
           f"{out['delivered']:.1%}  {'OK' if ok else 'MISSES TARGET'}", flush=True)
+    dur, scpu, ccpu = (float(res[k]) for k in  # type: ignore[arg-type]
+                       ("duration", "server_cpu", "client_cpu"))
+    per = scpu / max(len(acked), 1) * 1000
+    print(f"{'':<10} CPU: servers {scpu / dur:.0%} of a core ({per:.1f}"
+          f" ms per acknowledged correction, its SSE fan-out included), this client "
+          f"{ccpu / dur:.0%}; load {os.getloadavg()[0]:.1f}", flush=True)
     return out
+
+
+# -- cold overlay plans ------------------------------------------------------------------------
+PLANS_TARGET_P99_MS = 200.0
+PLANS_LIMIT_S = 1.0
+
+
+def _overlay_bench() -> Any:
+    """``benchmarks/overlay.py`` as a module (its synthetic area and view sequence)."""
+    spec = importlib.util.spec_from_file_location("overlay_bench", ROOT / "benchmarks"
+                                                  / "overlay.py")
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules["overlay_bench"] = mod  # its dataclasses and worker processes need the name
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def plan_tiles(ob: Any, project: Project) -> list[tuple[int, int, int]]:
+    """Every map tile of the overlay benchmark's view sequence, each once, in view order."""
+    trav = project.traverse()
+    assert trav is not None
+    pos = {int(r["point"]): (float(trav.xy[r["point"], 0]), float(trav.xy[r["point"], 1]))
+           for r in project.mosaics()}
+    out: dict[tuple[int, int, int], None] = {}
+    for kind, v in ob.views_for(False, ob.view_centre(pos)):
+        if kind == "view":
+            for i in range(v.n):
+                for j in range(v.n):
+                    out[(v.z, v.x0 + i, v.y0 + j)] = None
+    return list(out)
+
+
+async def _get(reader: asyncio.StreamReader, writer: asyncio.StreamWriter, host: str,
+               path: str) -> int:
+    """One keep-alive ``GET`` on an open connection; its status.  A minimal HTTP/1.1 client:
+    httpx costs the one client process more than the server's warm plans do."""
+    writer.write(f"GET {path} HTTP/1.1\r\nHost: {host}\r\n\r\n".encode())
+    head = await reader.readuntil(b"\r\n\r\n")
+    status = int(head.split(b" ", 2)[1])
+    length = next(int(line.split(b":", 1)[1]) for line in head.split(b"\r\n")
+                  if line.lower().startswith(b"content-length:"))
+    await reader.readexactly(length)
+    return status
+
+
+async def plan_pass(url: str, tiles: list[tuple[int, int, int]], conns: int,
+                    users: int = 1) -> list[float]:
+    """Ask for the plans of ``tiles`` over ``conns`` connections; the latency of each.
+
+    ``users`` > 1: that many browsers at once, ``conns // users`` connections each, every one
+    touring the same tiles in the same order (a team opening the site together).
+    """
+    lat: list[float] = []
+    per_user = max(1, conns // users)
+    host = url.split("//", 1)[1]
+    name, port = host.rsplit(":", 1)
+
+    async def worker(queue: asyncio.Queue[tuple[int, int, int]]) -> None:
+        reader, writer = await asyncio.open_connection(name, int(port))
+        try:
+            while not queue.empty():
+                z, x, y = queue.get_nowait()
+                t0 = time.perf_counter()
+                status = await _get(reader, writer, host, f"/api/overlay?z={z}&x={x}&y={y}")
+                lat.append(time.perf_counter() - t0)
+                if status != 200:
+                    raise RuntimeError(f"/api/overlay?z={z}&x={x}&y={y}: HTTP {status}")
+        finally:
+            writer.close()
+
+    jobs = []
+    for _ in range(users):
+        queue: asyncio.Queue[tuple[int, int, int]] = asyncio.Queue()
+        for t in tiles:
+            queue.put_nowait(t)
+        jobs += [worker(queue) for _ in range(per_user)]
+    await asyncio.gather(*jobs)
+    return lat
+
+
+def cold_plans(args: argparse.Namespace) -> bool:
+    ob = _overlay_bench()
+    if args.plans_project:
+        root = Path(args.plans_project)
+        src = f"project {root}"
+    else:
+        root = Path("/tmp/rovermap-overlay-bench/brief-320-4cm-webp-spirit")
+        ob.generate(root, 320, 0.04, "webp", "brief", 7, os.cpu_count() or 2, "spirit").close()
+        src = "synthetic: 320 mosaics in 200 x 200 m (benchmarks/overlay.py)"
+    p = Project(root, create=False)
+    tiles = plan_tiles(ob, p)
+    n_mosaics = len(p.mosaics())
+    p.close()
+    print(f"cold overlay plans: {src}, {n_mosaics} mosaics, {len(tiles)} map tiles of the "
+          f"overlay benchmark's views, load {os.getloadavg()[0]:.1f}", flush=True)
+    cpu_ref, cpu_new = in_process(root, tiles)
+    print(f"  in process, one thread, cold (masks read from disk): {cpu_new:.3f} s CPU for the "
+          f"{len(tiles)} plans; the straightforward reference (tests/overlay/test_exact.py) "
+          f"{cpu_ref:.3f} s: {cpu_ref / cpu_new:.1f}x; load {os.getloadavg()[0]:.1f}", flush=True)
+    off = {"ROVERMAP_DB": "sqlite", "ROVERMAP_OVERLAY_PRELOAD": "0"}
+    on = {"ROVERMAP_DB": "sqlite"}
+    conns = args.plan_connections
+    rows: list[tuple[str, list[float]]] = []
+    with tempfile.TemporaryDirectory(prefix="rovermap-plans-") as tmp:
+        def fresh(label: str, env: dict[str, str], users: int = 1, n: int = conns,
+                  wait: float = 0.0, warm: bool = False) -> None:
+            with running_server(root, env=env, log=Path(tmp) / "s.log") as url:
+                time.sleep(wait)
+                rows.append((label, uvloop.run(plan_pass(url, tiles, n, users))))
+                if warm:
+                    rows.append((f"warm, {n} connections", uvloop.run(plan_pass(url, tiles,
+                                                                                   n))))
+        fresh("cold, 1 connection (reference)", off, n=1)
+        fresh(f"cold, {conns} conns, 64 plans at once", off | {
+            "ROVERMAP_OVERLAY_PLANS_AT_ONCE": "64"})
+        fresh(f"cold, {conns} connections", off)
+        fresh(f"cold, {conns} conns, preload", on)
+        fresh(f"cold, {conns} conns, after 3 s up", on, wait=3.0, warm=True)
+        fresh(f"cold, 8 browsers x {conns // 8} conns", off, users=8)
+        fresh(f"cold, 8 x {conns // 8}, after 3 s up", on, users=8, wait=3.0)
+    serial = rows[0][1]
+    for label, lat in rows:
+        over = sum(1 for v in lat if v > PLANS_LIMIT_S)
+        print(f"  {label:<34} p50 {pct(lat, 50):7.1f} ms  p99 {pct(lat, 99):7.1f} ms  max "
+              f"{max(lat) * 1000:7.1f} ms  mean {sum(lat) / len(lat) * 1000:7.1f} ms  over 1 s "
+              f"{over:>3}", flush=True)
+    ok = True
+    for label, lat in rows[1:]:
+        if label.startswith("warm"):
+            continue
+        good = pct(lat, 99) < PLANS_TARGET_P99_MS and max(lat) <= PLANS_LIMIT_S
+        ok &= good
+        print(f"  {label}: p99 {pct(lat, 99) / pct(serial, 99):.1f}x the one-connection pass's"
+              f" (target p99 < {PLANS_TARGET_P99_MS:.0f} ms, none over {PLANS_LIMIT_S:.0f} s): "
+              f"{'OK' if good else 'MISSES TARGET'}", flush=True)
+    each = sum(serial) / len(serial) * 1000
+    print(f"  cold pass work: {sum(serial):.2f} s of plans alone ({each:.1f} ms each); preload: "
+          f"masks loaded in a background thread at server start (ROVERMAP_OVERLAY_PRELOAD=0 "
+          f"turns it off); load {os.getloadavg()[0]:.1f}", flush=True)
+    return ok
+
+
+def in_process(root: Path, tiles: list[tuple[int, int, int]]) -> tuple[float, float]:
+    """CPU seconds of the benchmark's plans in this process, each on a fresh overlay (masks
+    read from disk): the straightforward reference of tests/overlay/test_exact.py (whole
+    map-tile arrays, scipy erosion, ``np.load``), then ``Overlay.plan``; the plans must be
+    identical."""
+    from tests.overlay.test_exact import reference_plan
+
+    from rovermap.overlay.cache import MASKS_NAME
+    from rovermap.overlay.plan import Overlay
+
+    p = Project(root, create=False)
+    trav = p.traverse()
+    assert trav is not None
+    ov = Overlay(Path(p.tiles_dir))
+    ov.sync(p, trav.xy)
+    loaded: dict[Path, Any] = {}
+
+    def tile(m: Any, z: int, x: int, y: int) -> tuple[np.ndarray, np.ndarray] | None:
+        f = loaded.get(m.pyramid_dir)
+        if f is None:
+            with np.load(m.pyramid_dir / MASKS_NAME) as npz:
+                ne = npz["nonempty"].tolist()
+                before = np.cumsum(ne) - np.array(ne, int)  # non-empty tiles before each
+                f = loaded[m.pyramid_dir] = (
+                    {(t[0], t[1], t[2]): (int(k) if e else -1) for t, e, k in zip(
+                        npz["tiles"].tolist(), ne, before.tolist(), strict=True)},
+                    npz["may"], npz["sure"], npz["sure_row"], int(npz["tile_size"]))
+        rows, may, sure, sure_row, n = f
+        i = rows.get((z, x, y), -1)
+        if i < 0:
+            return None
+        a = np.unpackbits(may[i], count=n * n).reshape(n, n).astype(bool)
+        j = int(sure_row[i])
+        return a, (a if j < 0 else np.unpackbits(sure[j], count=n * n).reshape(n, n)
+                   .astype(bool))
+
+    grid = ov.grid
+    c0 = time.process_time()
+    ref = [reference_plan(ov.index, tile, grid.tile_bounds(*t), grid.resolution(t[0]),
+                          ov.erosion, grid.tile_size) for t in tiles]
+    c1 = time.process_time()
+    ov = Overlay(Path(p.tiles_dir))
+    ov.sync(p, trav.xy)
+    c2 = time.process_time()
+    new = [ov.plan(*t)[0] for t in tiles]
+    c3 = time.process_time()
+    assert [list(map(tuple, r)) for r in ref] == [list(map(tuple, r)) for r in new], \
+        "the plans differ from the reference"
+    p.close()
+    return c1 - c0, c3 - c2
 
 
 def main() -> None:
@@ -223,9 +462,20 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=30.0)
     ap.add_argument("--quick", action="store_true", help="10 editors, 40 viewers, 8 s")
     ap.add_argument("--pg", default=os.environ.get("ROVERMAP_TEST_PG"))
+    ap.add_argument("--plans-project", help="cold plans on this project (default: synthetic)")
+    ap.add_argument("--plan-connections", type=int, default=64)
+    ap.add_argument("--plans-only", action="store_true", help="only the cold overlay plans")
+    ap.add_argument("--no-plans", action="store_true", help="skip the cold overlay plans")
     args = ap.parse_args()
     if args.quick:
         args.editors, args.viewers, args.duration = 10, 40, 8.0
+    if not args.plans_only:
+        team(args)
+    if not args.no_plans:
+        cold_plans(args)
+
+
+def team(args: argparse.Namespace) -> None:
     print(f"team load: {args.editors} editors x 1 correction/s, {args.viewers} SSE viewers, "
           f"{args.duration:.0f} s, 2 server processes, cores {os.cpu_count()}, load "
           f"{os.getloadavg()[0]:.1f}", flush=True)
@@ -239,7 +489,8 @@ def main() -> None:
     with pg_url() as url:
         pg = one_backend("postgresql", url, args)
     print(f"postgresql / sqlite: correction p99 {pg['p99'] / sq['p99']:.2f}x, SSE p99 "
-          f"{pg['sse_p99'] / sq['sse_p99']:.2f}x, acked {pg['acked'] / max(sq['acked'], 1):.2f}x")
+          f"{pg['sse_p99'] / sq['sse_p99']:.2f}x, acked {pg['acked'] / max(sq['acked'], 1):.2f}x"
+          f", load {os.getloadavg()[0]:.1f}")
 
 
 if __name__ == "__main__":

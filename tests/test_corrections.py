@@ -11,6 +11,7 @@ from rovermap import corrections
 from rovermap.errors import ConflictError, InputError, NotFoundError
 from rovermap.fabric import stretch
 from rovermap.models import Correction
+from rovermap.project import Project
 from tests.conftest import make_project
 from tests.pgtest import BACKENDS, backend_env
 
@@ -58,11 +59,119 @@ def test_move_records_current_position_and_new_edit_clears_redo(project):
 
 
 def test_stale_base_version_is_refused_and_changes_nothing(project):
+    """A move of a location changed since the edit's base version is refused, naming the
+    version that changed it; nothing changes."""
     corrections.append(project, "move", user="a", base_version=0, point=9, to=(1.0, 2.0))
-    with pytest.raises(ConflictError) as info:
-        corrections.append(project, "move", user="b", base_version=0, point=19, to=(3.0, 3.0))
+    with pytest.raises(ConflictError, match=r"location 9 .*at version 1") as info:
+        corrections.append(project, "move", user="b", base_version=0, point=9, to=(3.0, 3.0))
     assert info.value.current_version == 1
+    with pytest.raises(ConflictError):
+        corrections.append(project, "reset", user="b", base_version=0, point=9)
     assert corrections.state(project).anchors == {9: (1.0, 2.0)}
+    assert corrections.version(project) == 1
+
+
+def test_edits_of_other_locations_do_not_make_a_move_stale(project):
+    e1 = corrections.append(project, "move", user="a", base_version=0, point=9, to=(1.0, 2.0))
+    # b saw version 0; a's move of 9 does not touch 19
+    e2 = corrections.append(project, "move", user="b", base_version=0, point=19, to=(3.0, 3.0))
+    e3 = corrections.append(project, "reset", user="b", base_version=e2.id, point=19)
+    assert corrections.state(project).anchors == {9: (1.0, 2.0)}
+    # a third editor still on version 0 may move 29, but not 9 nor 19 (changed since 0)
+    corrections.append(project, "move", user="c", base_version=0, point=29, to=(5.0, 5.0))
+    for point in (9, 19):
+        with pytest.raises(ConflictError):
+            corrections.append(project, "move", user="c", base_version=0, point=point,
+                               to=(0.0, 0.0))
+    with pytest.raises(ConflictError, match=f"at version {e3.id}"):
+        corrections.append(project, "move", user="c", base_version=e2.id, point=19,
+                           to=(0.0, 0.0))
+    corrections.append(project, "move", user="c", base_version=e1.id, point=9, to=(6.0, 6.0))
+    assert corrections.state(project).anchors == {9: (6.0, 6.0), 29: (5.0, 5.0)}
+
+
+def test_undo_redo_and_restore_make_the_locations_they_touch_stale(project):
+    e1 = corrections.append(project, "move", user="a", base_version=0, point=9, to=(1.0, 2.0))
+    e2 = corrections.append(project, "move", user="a", base_version=e1.id, point=19,
+                            to=(3.0, 3.0))
+    u = corrections.append(project, "undo", user="a", base_version=e2.id)  # touches 19
+    corrections.append(project, "move", user="b", base_version=e2.id, point=9, to=(7.0, 7.0))
+    with pytest.raises(ConflictError, match=f"at version {u.id}"):
+        corrections.append(project, "move", user="b", base_version=e2.id, point=19,
+                           to=(0.0, 0.0))
+    v = corrections.version(project)
+    r = corrections.append(project, "restore", user="a", base_version=v, target=e1.id)
+    # the restore brought 9 back to (1, 2): a move of 9 based on before it is stale; 19 was
+    # already as at e1 (not anchored), so the restore did not touch it
+    assert corrections.state(project).changed[9] == r.id
+    with pytest.raises(ConflictError):
+        corrections.append(project, "move", user="b", base_version=v, point=9, to=(0.0, 0.0))
+    corrections.append(project, "move", user="b", base_version=u.id, point=19, to=(4.0, 4.0))
+    assert corrections.state(project).anchors == {9: (1.0, 2.0), 19: (4.0, 4.0)}
+
+
+@pytest.mark.parametrize("kind", ["undo", "redo", "restore"])
+def test_undo_redo_restore_need_the_current_version(project, kind):
+    """Linear undo: an undo, redo or restore is refused unless based on the current version,
+    even when the newer edits are of other locations."""
+    e1 = corrections.append(project, "move", user="a", base_version=0, point=9, to=(1.0, 2.0))
+    corrections.append(project, "undo", user="a", base_version=e1.id)
+    corrections.append(project, "redo", user="a", base_version=e1.id + 1)
+    v = corrections.version(project)
+    corrections.append(project, "move", user="b", base_version=v, point=19, to=(3.0, 3.0))
+    extra = {"target": 0} if kind == "restore" else {}
+    before = corrections.state(project).anchors
+    with pytest.raises(ConflictError, match="someone else") as info:
+        corrections.append(project, kind, user="a", base_version=v, **extra)
+    assert info.value.current_version == v + 1
+    assert corrections.state(project).anchors == before
+    with pytest.raises(ConflictError):  # a version from the future is no base either
+        corrections.append(project, "move", user="a", base_version=v + 5, point=29,
+                           to=(0.0, 0.0))
+
+
+def test_servers_sharing_one_database_see_each_others_edits(project, tmp_path):
+    """Two Project objects (two server processes) on one database: each one's cached state
+    follows the other's commits, conflicts included, and equals a full replay."""
+    other = Project(project.root, db=project.db_url or "sqlite")
+    try:
+        e1 = corrections.append(project, "move", user="a", base_version=0, point=9,
+                                to=(1.0, 2.0))
+        assert corrections.state(other).anchors == {9: (1.0, 2.0)}
+        e2 = corrections.append(other, "move", user="b", base_version=e1.id, point=9,
+                                to=(2.0, 2.0))
+        with pytest.raises(ConflictError, match=f"at version {e2.id}"):
+            corrections.append(project, "move", user="a", base_version=e1.id, point=9,
+                               to=(3.0, 3.0))
+        corrections.append(project, "restore", user="a", base_version=e2.id, target=0)
+        corrections.append(other, "undo", user="b", base_version=e2.id + 1)
+        corrections.append(project, "move", user="a", base_version=e2.id + 2, point=19,
+                           to=(5.0, 5.0))
+        for p in (project, other):
+            full = corrections.replay(corrections.events(p))
+            got = corrections.state(p)
+            assert (got.anchors, got.changed, got.version) == (full.anchors, full.changed,
+                                                               full.version)
+            assert got.anchors == {9: (2.0, 2.0), 19: (5.0, 5.0)}
+    finally:
+        other.close()
+
+
+def test_state_is_a_copy(project):
+    corrections.append(project, "move", user="a", base_version=0, point=9, to=(1.0, 2.0))
+    corrections.state(project).anchors.clear()
+    assert corrections.state(project).anchors == {9: (1.0, 2.0)}
+
+
+def test_restore_to_a_version_between_events(project):
+    """A restore target that is no event id (ids may have gaps) brings back the state after
+    the last event before it."""
+    evs = [Correction(1, "", "a", "move", 5, None, (1.0, 2.0), None),
+           Correction(4, "", "a", "move", 6, None, (3.0, 4.0), None),
+           Correction(5, "", "a", "restore", None, None, None, 3),
+           Correction(6, "", "a", "restore", None, None, None, 0)]
+    assert corrections.replay(evs[:3]).anchors == {5: (1.0, 2.0)}
+    assert corrections.replay(evs).anchors == {}
 
 
 @pytest.mark.parametrize(
@@ -131,3 +240,45 @@ def test_recorded_from_position_is_where_the_location_was_drawn(project):
                                to=(1.0, 1.0))
         assert e.from_xy == pytest.approx(tuple(pos[point]), abs=1e-9)
         corrections.append(project, "undo", user="a", base_version=None)
+
+
+def test_concurrent_editors_of_different_locations_never_conflict(project):
+    """Three threads on each of two Project objects (two servers) correct their own locations,
+    each based on its own last acknowledged version: the site's version moves all the time,
+    yet no edit is refused, and every acknowledged one is in the log, in id order."""
+    import threading
+
+    other = Project(project.root, db=project.db_url or "sqlite")
+    acked: list[tuple[int, int, tuple[float, float]]] = []
+    errors: list[BaseException] = []
+    lock = threading.Lock()
+
+    def editor(k: int) -> None:
+        p = (project, other)[k % 2]
+        base = 0
+        try:
+            for i in range(12):
+                point, to = 10 * k + i % 3, (float(k), float(i))
+                e = corrections.append(p, "move", user=f"e{k}", base_version=base,
+                                       point=point, to=to)
+                base = e.id
+                with lock:
+                    acked.append((e.id, point, to))
+        except BaseException as exc:  # reported below, in the test's thread
+            errors.append(exc)
+        finally:
+            p.close()  # this thread's connection
+
+    threads = [threading.Thread(target=editor, args=(k,)) for k in range(6)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(120)
+    other.close()
+    assert not errors, errors
+    log = {e.id: e for e in corrections.events(project)}
+    assert len(acked) == len(log) == 72
+    for eid, point, to in acked:
+        assert (log[eid].point, log[eid].to_xy) == (point, to)
+    want = {10 * k + j: (float(k), float(9 + j)) for k in range(6) for j in range(3)}
+    assert corrections.state(project).anchors == want

@@ -15,10 +15,26 @@ Event kinds
 ``undo``     revert the most recent edit (move, reset or restore) not yet undone.
 ``redo``     re-apply the most recently undone edit, if no new edit came since.
 
-Undo and redo are site-wide and linear, as in an editor: every edit carries the version it was
-based on, and the log refuses an edit whose base is stale (:class:`ConflictError`), so a user
-always undoes what they are looking at.  The *version* of a site is the id of its last event
-(0 for none).
+Staleness
+---------
+Every edit carries the version it was based on (what its author was looking at), and nobody's
+change is ever silently overwritten:
+
+- a ``move`` or ``reset`` of location P based on version V is refused (:class:`ConflictError`,
+  naming the version that changed P) only when an event after V changed P's anchor: a move or
+  reset of P, or an undo, redo or restore whose change touches P.  Edits of other locations
+  since V do not make it stale, so many people can correct different locations at once;
+- ``undo``, ``redo`` and ``restore`` are site-wide and linear, as in an editor: they are
+  refused unless based on the current version, so a user always undoes what they are looking
+  at.
+
+The *version* of a site is the id of its last event (0 for none).
+
+Each :class:`~rovermap.project.Project` keeps the replayed state in memory, keyed by the id
+(and stamp) of the last event it has seen; every read or write first checks that event is still
+in the database and reads only the newer ones (other processes' commits), inside the caller's
+transaction, so the database stays the truth with any number of servers sharing it.  A write
+therefore costs a few indexed reads, not a replay of the whole log.
 
 A committed event is durable: the database runs in WAL mode with ``synchronous=FULL``, and
 :func:`append` returns only after ``COMMIT``.
@@ -27,7 +43,9 @@ A committed event is durable: the database runs in WAL mode with ``synchronous=F
 from __future__ import annotations
 
 import math
+import threading
 import unicodedata
+import weakref
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -50,6 +68,15 @@ class State:
     redo: list[tuple[int, Diff]] = field(default_factory=list)
     snapshots: dict[int, Anchors] = field(default_factory=dict)  # at restore targets only
     version: int = 0
+    changed: dict[int, int] = field(default_factory=dict)
+    """Per location, the id of the last event that changed its anchor (move, reset, or an
+    undo, redo or restore touching it): what a move or reset based on an older version
+    conflicts with."""
+
+    def copy(self) -> State:
+        """A copy that shares nothing mutable with this state (diffs are never mutated)."""
+        return State(dict(self.anchors), list(self.undo), list(self.redo),
+                     dict(self.snapshots), self.version, dict(self.changed))
 
 
 def _apply(anchors: Anchors, diff: Diff, *, reverse: bool = False) -> None:
@@ -61,8 +88,45 @@ def _apply(anchors: Anchors, diff: Diff, *, reverse: bool = False) -> None:
             anchors[p] = value
 
 
+def _step(st: State, ev: Correction) -> None:
+    """Apply one event to ``st`` in place (a restore's target must be in ``st.snapshots``,
+    else it restores nothing: see :func:`replay`)."""
+    diff: Diff | None = None
+    touched: Diff | None = None
+    if ev.kind == "move":
+        assert ev.point is not None and ev.to_xy is not None
+        diff = {ev.point: (st.anchors.get(ev.point), ev.to_xy)}
+    elif ev.kind == "reset":
+        assert ev.point is not None
+        diff = {ev.point: (st.anchors.get(ev.point), None)}
+    elif ev.kind == "restore":
+        target = st.snapshots.get(ev.target or 0, {}) if ev.target else {}
+        keys = set(target) | set(st.anchors)
+        diff = {p: (st.anchors.get(p), target.get(p)) for p in keys
+                if st.anchors.get(p) != target.get(p)}
+    elif ev.kind == "undo" and st.undo:
+        eid, touched = st.undo.pop()
+        _apply(st.anchors, touched, reverse=True)
+        st.redo.append((eid, touched))
+    elif ev.kind == "redo" and st.redo:
+        eid, touched = st.redo.pop()
+        _apply(st.anchors, touched)
+        st.undo.append((eid, touched))
+    if diff is not None:
+        _apply(st.anchors, diff)
+        st.undo.append((ev.id, diff))
+        st.redo.clear()
+        touched = diff
+    for p in touched or ():
+        st.changed[p] = ev.id
+    st.version = ev.id
+
+
 def replay(events: list[Correction]) -> State:
     """The state implied by ``events`` (in id order).
+
+    A restore to version T brings back the anchors right after the last event with an id of
+    at most T (ids may have gaps).
 
     Examples
     --------
@@ -73,38 +137,80 @@ def replay(events: list[Correction]) -> State:
     {5: (1.0, 2.0)}
     >>> replay(ev + [Correction(4, "", "a", "redo", None, None, None, None)]).anchors
     {5: (1.0, 2.0), 9: (3.0, 4.0)}
+    >>> replay(ev).changed  # location 9 was last changed by the undo
+    {5: 1, 9: 3}
     """
     st = State()
     # Snapshots are kept only where a restore will need them (restore targets).
-    wanted = {ev.target for ev in events if ev.kind == "restore" and ev.target}
-    for ev in events:
-        diff: Diff | None = None
-        if ev.kind == "move":
-            assert ev.point is not None and ev.to_xy is not None
-            diff = {ev.point: (st.anchors.get(ev.point), ev.to_xy)}
-        elif ev.kind == "reset":
-            assert ev.point is not None
-            diff = {ev.point: (st.anchors.get(ev.point), None)}
-        elif ev.kind == "restore":
-            target = st.snapshots.get(ev.target or 0, {}) if ev.target else {}
-            keys = set(target) | set(st.anchors)
-            diff = {p: (st.anchors.get(p), target.get(p)) for p in keys
-                    if st.anchors.get(p) != target.get(p)}
-        elif ev.kind == "undo" and st.undo:
-            eid, d = st.undo.pop()
-            _apply(st.anchors, d, reverse=True)
-            st.redo.append((eid, d))
-        elif ev.kind == "redo" and st.redo:
-            eid, d = st.redo.pop()
-            _apply(st.anchors, d)
-            st.undo.append((eid, d))
-        if diff is not None:
-            _apply(st.anchors, diff)
-            st.undo.append((ev.id, diff))
-            st.redo.clear()
-        if ev.id in wanted:
-            st.snapshots[ev.id] = dict(st.anchors)
-        st.version = ev.id
+    wanted = sorted({ev.target for ev in events if ev.kind == "restore" and ev.target})
+    k = 0
+    for i, ev in enumerate(events):
+        _step(st, ev)
+        upto = events[i + 1].id if i + 1 < len(events) else None
+        while k < len(wanted) and wanted[k] < ev.id:
+            k += 1  # a target before the first event: nothing to bring back
+        while k < len(wanted) and (upto is None or wanted[k] < upto):
+            st.snapshots[wanted[k]] = dict(st.anchors)
+            k += 1
+    return st
+
+
+class _Cache:
+    """One project's replayed state, keyed by the last event it includes (see the module
+    docstring): ``stamp`` is that event's ``(id, ts, user, kind, point)``, checked against
+    the database before the state is used."""
+
+    def __init__(self) -> None:
+        self.lock = threading.Lock()
+        self.state = State()
+        self.stamp: tuple[Any, ...] = (0,)
+
+
+_CACHES: weakref.WeakKeyDictionary[Project, _Cache] = weakref.WeakKeyDictionary()
+_CACHES_LOCK = threading.Lock()
+
+
+def _cache(project: Project) -> _Cache:
+    with _CACHES_LOCK:
+        c = _CACHES.get(project)
+        if c is None:
+            c = _CACHES[project] = _Cache()
+        return c
+
+
+def _stamp(ev: Correction) -> tuple[Any, ...]:
+    return (ev.id, ev.ts, ev.user, ev.kind, ev.point)
+
+
+def _advance(db: Any, cache: _Cache) -> State:
+    """``cache.state`` brought up to what ``db`` sees (call with ``cache.lock`` held).
+
+    The cached state is used only if the last event it includes is still in the database,
+    unchanged; then only newer events are read.  A new restore, or a database that is not the
+    one cached, replays the whole log.
+    """
+    st = cache.state
+    # one read: the cached state's last event (to check it) and every newer one
+    new = [_row(r) for r in db.execute("SELECT * FROM events WHERE id >= ? ORDER BY id",
+                                       (st.version,))]
+    if st.version:
+        if not new or _stamp(new[0]) != cache.stamp:
+            st = State()
+            new = [_row(r) for r in db.execute("SELECT * FROM events ORDER BY id")]
+        else:
+            new = new[1:]
+    if any(ev.kind == "restore" for ev in new):
+        old = [_row(r) for r in db.execute("SELECT * FROM events WHERE id <= ? ORDER BY id",
+                                           (st.version,))] if st.version else []
+        st = replay(old + new)
+    else:
+        for ev in new:
+            _step(st, ev)
+    if new:
+        cache.stamp = _stamp(new[-1])
+    elif not st.version:
+        cache.stamp = (0,)
+    cache.state = st
     return st
 
 
@@ -128,8 +234,13 @@ def version(project: Project) -> int:
 
 
 def state(project: Project) -> State:
-    """The current state (anchors, undo/redo stacks) of ``project``."""
-    return replay(events(project))
+    """The current state (anchors, undo/redo stacks) of ``project``: a copy, free to change.
+
+    The same as ``replay(events(project))``, from the cached state and the newer events.
+    """
+    c = _cache(project)
+    with c.lock:
+        return _advance(project.db, c).copy()
 
 
 def _check_xy(x: Any, y: Any) -> tuple[float, float]:
@@ -188,10 +299,11 @@ def append(
 ) -> Correction:
     """Validate and append one event; return it once it is committed (durable).
 
-    ``base_version`` is the version the client saw; when it is not the current version the
-    event is refused with :class:`ConflictError` and nothing changes.  ``None`` skips the check
-    (the CLI acting on the newest state).  ``heading_deg`` (degrees, stored modulo 360) is
-    only for a move.
+    ``base_version`` is the version the client saw.  A ``move`` or ``reset`` of a location is
+    refused with :class:`ConflictError` (nothing changes) when an event after it changed that
+    location's anchor; an ``undo``, ``redo`` or ``restore`` when it is not the current version
+    (the module docstring).  ``None`` skips the check (the CLI acting on the newest state).
+    ``heading_deg`` (degrees, stored modulo 360) is only for a move.
     """
     if kind not in ("move", "reset", "undo", "redo", "restore"):
         raise InputError(f"unknown correction kind {kind!r}")
@@ -200,37 +312,13 @@ def append(
     heading = _check_heading(heading_deg)
     if heading is not None and kind != "move":
         raise InputError(f"only a move sets a heading, not a {kind}")
+    if kind == "move" and to_xy is None:
+        raise InputError("a move needs a position")
+    cache = _cache(project)
     with project.transaction() as db:
-        current = int(db.execute("SELECT COALESCE(MAX(id), 0) FROM events").fetchone()[0])
-        if base_version is not None and int(base_version) != current:
-            raise ConflictError(
-                f"the traverse changed since you loaded it (your version {base_version}, "
-                f"current {current}): someone else corrected it; refresh and try again",
-                current_version=current,
-            )
-        evs = [_row(r) for r in db.execute("SELECT * FROM events ORDER BY id")]
-        st = replay(evs)
-        n = int(db.execute("SELECT COUNT(*) FROM traverse_points").fetchone()[0])
-        from_xy: tuple[float, float] | None = None
-        if kind in ("move", "reset"):
-            if point is None or not (0 <= int(point) < n):
-                raise NotFoundError(f"no traverse location {point!r} (the traverse has {n})")
-            point = int(point)
-            from_xy = st.anchors.get(point)
-            if from_xy is None:
-                from_xy = _current_position(db, st.anchors, point)
-            if kind == "move" and to_xy is None:
-                raise InputError("a move needs a position")
-            if kind == "reset" and point not in st.anchors:
-                raise InputError(f"location {point} has no correction to reset")
-        elif kind == "undo" and not st.undo:
-            raise InputError("nothing to undo")
-        elif kind == "redo" and not st.redo:
-            raise InputError("nothing to redo")
-        elif kind == "restore":
-            if target is None or not (0 <= int(target) <= current):
-                raise NotFoundError(f"no version {target!r} to restore (current is {current})")
-            target = int(target)
+        with cache.lock:  # the cache is read here and only advanced from committed events
+            st = _advance(db, cache)
+            point, target, from_xy = _check_edit(db, st, kind, base_version, point, target)
         row = db.execute(
             'INSERT INTO events ("user", kind, point, from_x, from_y, to_x, to_y, target, '
             "heading_deg, auto) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING *",
@@ -238,6 +326,48 @@ def append(
              heading, int(bool(auto))),
         ).fetchone()
     return _row(row)
+
+
+def _check_edit(db: Any, st: State, kind: str, base_version: int | None, point: int | None,
+                target: int | None
+                ) -> tuple[int | None, int | None, tuple[float, float] | None]:
+    """Refuse an edit that is stale or invalid on ``st`` (the state the database holds now);
+    return its ``point``, ``target`` and the ``from`` position of a move or reset."""
+    current = st.version
+    if base_version is not None and int(base_version) > current:
+        raise ConflictError(
+            f"your version {base_version} is newer than the site's ({current}): the site "
+            "was replaced; refresh and try again", current_version=current)
+    if kind not in ("move", "reset"):
+        if base_version is not None and int(base_version) != current:
+            raise ConflictError(
+                f"the traverse changed since you loaded it (your version {base_version}, "
+                f"current {current}): someone else corrected it; refresh and try again",
+                current_version=current)
+        if kind == "undo" and not st.undo:
+            raise InputError("nothing to undo")
+        if kind == "redo" and not st.redo:
+            raise InputError("nothing to redo")
+        if kind == "restore" and (target is None or not (0 <= int(target) <= current)):
+            raise NotFoundError(f"no version {target!r} to restore (current is {current})")
+        return None, None if target is None else int(target), None
+    if point is None or not (0 <= int(point) < 2**62) or db.execute(
+            "SELECT 1 FROM traverse_points WHERE idx = ?", (int(point),)).fetchone() is None:
+        n = int(db.execute("SELECT COUNT(*) FROM traverse_points").fetchone()[0])
+        raise NotFoundError(f"no traverse location {point!r} (the traverse has {n})")
+    point = int(point)
+    changed = st.changed.get(point, 0)
+    if base_version is not None and changed > int(base_version):
+        raise ConflictError(
+            f"location {point} changed since you loaded it (your version {base_version}; "
+            f"someone else changed it at version {changed}, current {current}): refresh "
+            "and try again", current_version=current)
+    if kind == "reset" and point not in st.anchors:
+        raise InputError(f"location {point} has no correction to reset")
+    from_xy = st.anchors.get(point)
+    if from_xy is None:
+        from_xy = _current_position(db, st.anchors, point)
+    return point, None, from_xy
 
 
 def move(

@@ -4,6 +4,7 @@ Layout of a project folder ``DATA`` (``./rovermap-data`` by default, ``--data`` 
 ``ROVERMAP_DATA``)::
 
     DATA/rovermap.sqlite        the site database (WAL): frame, layers, traverse, corrections
+    DATA/rovermap.sqlite-lock   where this host's writers queue (Project.transaction; empty)
     DATA/tiles/<layer>/         one tile pyramid per layer: pyramid.json + {z}/{x}/{y}.<ext>
     DATA/imports/               copies of imported source files (DEMs kept for the query tool)
     DATA/navcam/<location>/     per-location Navcam products (DEM GeoTIFF, overhead image)
@@ -26,11 +27,14 @@ stay in the folder.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import sqlite3
 import threading
-from collections.abc import Iterator
+import time
+import weakref
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -40,6 +44,11 @@ import numpy as np
 from .body import SiteFrame
 from .errors import InputError, NotFoundError
 from .models import Place, Traverse
+
+try:
+    import fcntl
+except ImportError:  # pragma: no cover - not on Windows: writers wait in SQLite's busy handler
+    fcntl = None  # type: ignore[assignment]
 
 DEFAULT_DATA = Path("rovermap-data")
 DB_NAME = "rovermap.sqlite"
@@ -189,6 +198,10 @@ class Project:
         for sub in ("tiles", "imports", "navcam"):
             (self.root / sub).mkdir(parents=True, exist_ok=True)
         self._local = threading.local()
+        self._queue_lock = threading.RLock()
+        self._queue_depth = 0
+        self._queue_fd: tuple[int, int] | None = None  # (pid that opened it, fd)
+        self._queue_close: Callable[[], Any] = lambda: None
         self._migrate()
         if recover:  # finish or undo what killed builds left (rovermap.build.recover)
             from .build import recover as _recover
@@ -241,27 +254,71 @@ class Project:
     def transaction(self) -> Iterator[sqlite3.Connection]:
         """``BEGIN IMMEDIATE`` ... ``COMMIT`` (or ``ROLLBACK`` on error).
 
+        On SQLite, writers of this project (threads and processes on this host) first queue on
+        a blocking lock (:meth:`_write_queue`), so a waiting writer wakes as soon as the last
+        one commits instead of sleeping in SQLite's busy handler (1, 2, 5, ... 100 ms steps);
+        SQLite's own lock stays what guarantees one writer at a time.
+
         On PostgreSQL the same: one write transaction at a time (an advisory lock), and the
         commit notifies every server (``NOTIFY rovermap``).
         """
         db = self.db
         pg = self.db_url is not None
-        if pg:
-            db.begin_write()  # type: ignore[attr-defined]
-        else:
-            db.execute("BEGIN IMMEDIATE")
-        try:
-            yield db
-        except BaseException:
+        with contextlib.ExitStack() as stack:
             if pg:
-                db.rollback()
+                db.begin_write()  # type: ignore[attr-defined]
             else:
-                db.execute("ROLLBACK")
-            raise
-        if pg:
-            db.commit_write()  # type: ignore[attr-defined]
-        else:
-            db.execute("COMMIT")
+                stack.enter_context(self._write_queue())
+                db.execute("BEGIN IMMEDIATE")
+            try:
+                yield db
+            except BaseException:
+                if pg:
+                    db.rollback()
+                else:
+                    db.execute("ROLLBACK")
+                raise
+            if pg:
+                db.commit_write()  # type: ignore[attr-defined]
+            else:
+                db.execute("COMMIT")
+
+    @contextmanager
+    def _write_queue(self) -> Iterator[None]:
+        """Hold this project's write queue: a lock for the threads of this process, then an
+        exclusive ``flock`` on ``rovermap.sqlite-lock`` for the processes of this host (the
+        kernel drops it when a process dies).
+
+        Only a speed-up: a writer that does not queue (another program) is still kept out by
+        SQLite's lock, and waits in its busy handler; a writer that could not queue within
+        :data:`QUEUE_SECONDS` goes on to that busy handler too, rather than waiting forever.
+        """
+        if fcntl is None or not self._queue_lock.acquire(timeout=QUEUE_SECONDS):
+            yield
+            return
+        try:
+            if self._queue_depth:  # nested: BEGIN itself will refuse it
+                self._queue_depth += 1
+                try:
+                    yield
+                finally:
+                    self._queue_depth -= 1
+                return
+            if self._queue_fd is None or self._queue_fd[0] != os.getpid():
+                fd = os.open(self.root / (DB_NAME + "-lock"), os.O_RDWR | os.O_CREAT, 0o600)
+                self._queue_fd = (os.getpid(), fd)
+                self._queue_close = weakref.finalize(self, os.close, fd)
+            fd = self._queue_fd[1]
+            locked = _flock(fd, QUEUE_SECONDS)
+            self._queue_depth += 1
+            try:
+                yield
+            finally:
+                self._queue_depth -= 1
+                if locked:
+                    fcntl.flock(fd, fcntl.LOCK_UN)
+        finally:
+            self._queue_lock.release()
 
     def _migrate(self) -> None:
         """Create or upgrade the schema to :data:`SCHEMA_VERSION`, in one transaction.
@@ -324,6 +381,13 @@ class Project:
         if conn is not None:
             conn.close()
             self._local.conn = None
+        if self._queue_lock.acquire(timeout=QUEUE_SECONDS):
+            try:
+                if self._queue_depth == 0 and self._queue_fd is not None:
+                    self._queue_close()
+                    self._queue_fd = None
+            finally:
+                self._queue_lock.release()
 
     # -- meta / site frame -------------------------------------------------------------------
     def get_meta(self, key: str, default: Any = None) -> Any:
@@ -521,6 +585,31 @@ class Project:
         out.update({r[0]: int(json.loads(r[1]) if isinstance(r[1], str) else r[1])
                     for r in rows})
         return out
+
+
+QUEUE_SECONDS = 30.0
+"""How long a writer waits in the write queue (as long as SQLite's busy timeout)."""
+
+
+def _flock(fd: int, timeout: float) -> bool:
+    """Take an exclusive ``flock`` on ``fd`` within ``timeout`` seconds; whether it was taken.
+
+    Polled (non-blocking tries, 0.1 to 2 ms apart) so that it can give up; only one thread
+    per process polls (the others wait on the process's lock), and a release is seen within
+    2 ms, where SQLite's busy handler sleeps up to 100 ms.
+    """
+    assert fcntl is not None
+    deadline = time.monotonic() + timeout
+    pause = 0.0001
+    while True:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            return True
+        except BlockingIOError:
+            if time.monotonic() > deadline:
+                return False
+            time.sleep(pause)
+            pause = min(pause * 2, 0.002)
 
 
 def _bump(db: sqlite3.Connection, key: str) -> None:

@@ -117,3 +117,46 @@ def test_invalidation_touches_only_affected_map_tiles() -> None:
             if intersects(g.tile_bounds(*k), old) or intersects(g.tile_bounds(*k), new)}
     assert gone == want and n == len(want) and 0 < n < len(keys)
     assert c.invalidate_mosaic(8, None, (1000.0, 1000.0, 1001.0, 1001.0)) == 0
+
+
+def test_mask_store_loads_each_mosaic_once_from_many_threads(tmp_path: Path) -> None:
+    """Threads asking for the same mosaics at once: each file is built and loaded once, and
+    every thread gets the same masks."""
+    import threading
+    from concurrent.futures import ThreadPoolExecutor
+
+    dirs = [_pyramid(tmp_path / f"m{i}")[0] for i in range(4)]
+    store = MaskStore()
+    start = threading.Barrier(8, timeout=30)
+
+    def ask(k: int) -> list[MosaicMasks]:
+        start.wait()
+        return [store.masks(dirs[(k + i) % 4]) for i in range(4)]
+
+    with ThreadPoolExecutor(8) as ex:
+        got = list(ex.map(ask, range(8)))
+    assert store.loads == 4 and store.builds == 4
+    by_dir = {d: {id(store.masks(d))} for d in dirs}
+    for k, row in enumerate(got):
+        for i, m in enumerate(row):
+            assert id(m) in by_dir[dirs[(k + i) % 4]]
+
+
+def test_preload_loads_fresh_files_and_builds_none(tmp_path: Path) -> None:
+    built, _ = _pyramid(tmp_path / "built")
+    build_masks(built)
+    unbuilt, _ = _pyramid(tmp_path / "unbuilt")              # no masks.npz yet
+    gone = tmp_path / "gone"                                  # no pyramid at all
+    store = MaskStore()
+    assert store.preload([built, unbuilt, gone]) == 1
+    assert store.loads == 1 and store.builds == 0
+    assert store.preload([built]) == 0                        # already in memory
+    assert store.masks(unbuilt) is not None and store.builds == 1   # left to the plans
+
+
+def test_unreadable_masks_file_is_rebuilt(tmp_path: Path) -> None:
+    d, masks = _pyramid(tmp_path)
+    (d / "masks.npz").write_bytes(b"PK\x05\x06 not a zip file")
+    store = MaskStore()
+    t = store.masks(d).tile(0, 0, 0)
+    assert t is not None and np.array_equal(t[0], masks[(0, 0, 0)]) and store.builds == 1

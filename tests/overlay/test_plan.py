@@ -156,7 +156,7 @@ def test_mosaic_without_pyramid_is_skipped(tmp_path: Path, one_tile_mosaic: Make
 def test_bad_position_is_an_input_error(tmp_path: Path, one_tile_mosaic: Make) -> None:
     proj, _ = _project(tmp_path, one_tile_mosaic)
     with pytest.raises(InputError, match="position"):
-        overlay_plan(proj, 0, 0, 0, {0: "here"}, grid=GRID)
+        overlay_plan(proj, 0, 0, 0, {0: "here"}, grid=GRID)  # type: ignore[dict-item]
 
 
 def test_downlinked_mosaic_invalidates_only_its_tiles(tmp_path: Path, one_tile_mosaic: Make
@@ -185,3 +185,113 @@ def test_semi_transparent_top_does_not_hide(one_tile_mosaic: Make) -> None:
     ms = [PlacedMosaic(1, "b", ib, 0, (0.0, 0.0), db), PlacedMosaic(2, "a", ia, 1, (0.0, 0.0), da)]
     # b shows through a's left half: both drawn
     assert _plan(ms) == [(1, 0, 0, 0), (2, 0, 0, 0)]
+
+
+class _Gate:
+    """A mask source that holds the first ``tile`` call until released: a slow cold plan."""
+
+    def __init__(self, store: MaskStore) -> None:
+        import threading
+
+        self.store = store
+        self.entered = threading.Event()
+        self.release = threading.Event()
+        self.held = False
+
+    def tile(self, m: PlacedMosaic, z: int, x: int, y: int) -> Any:
+        if not self.held:
+            self.held = True
+            self.entered.set()
+            assert self.release.wait(30), "the gate was never released"
+        return self.store.tile(m, z, x, y)
+
+
+def test_a_slow_plan_holds_up_nothing_and_a_stale_one_is_not_kept(
+        tmp_path: Path, one_tile_mosaic: Make) -> None:
+    """While one map tile's plan is being computed, a cached plan is answered and the mosaics
+    can change; the plan computed on the old mosaics is returned to its caller but not
+    cached: the next call plans on the new ones."""
+    import threading
+
+    from rovermap.overlay import Overlay
+
+    proj, pos = _project(tmp_path, one_tile_mosaic)
+    gate = _Gate(MaskStore())
+    ov = Overlay(proj.tiles_dir, grid=GRID, masks=gate)
+    gate.held = True                                   # plan tile (0, 2, 0) normally first
+    ov.sync(proj, pos)
+    assert [p for p, *_ in ov.plan(0, 2, 0)[0]] == [2]
+    gate.held = False
+    out: dict[str, Any] = {}
+    t = threading.Thread(target=lambda: out.update(plan=ov.plan(0, 0, 0)))
+    t.start()
+    assert gate.entered.wait(30)
+    assert ov.plan(0, 2, 0) == ([(2, 0, 0, 0)], True)  # answered while the slow one runs
+    ov.sync(proj, {**pos, 0: (0.0, 100.0), 1: (0.0, 100.0)})  # both mosaics leave tile 0
+    gate.release.set()
+    t.join(30)
+    assert [p for p, *_ in out["plan"][0]] == [1] and not out["plan"][1]  # on the old index
+    assert ov.plan(0, 0, 0) == ([], False)             # recomputed, not the stale plan
+
+
+def test_plans_from_many_threads_equal_serial_ones(tmp_path: Path, one_tile_mosaic: Make
+                                                    ) -> None:
+    from concurrent.futures import ThreadPoolExecutor
+
+    from rovermap.overlay import Overlay
+
+    proj, pos = _project(tmp_path, one_tile_mosaic)
+    tiles = [(0, x, y) for x in range(-1, 4) for y in range(-1, 2)] * 4
+    one, many = Overlay(proj.tiles_dir, grid=GRID), Overlay(proj.tiles_dir, grid=GRID)
+    serial = [overlay_plan(proj, z, x, y, pos, service=one)["tiles"] for z, x, y in tiles]
+    with ThreadPoolExecutor(8) as ex:
+        par = list(ex.map(lambda t: overlay_plan(proj, t[0], t[1], t[2], pos,
+                                                 service=many)["tiles"], tiles))
+    assert par == serial
+    assert any(serial)
+
+
+def test_the_same_plan_asked_for_twice_at_once_is_computed_once(
+        tmp_path: Path, one_tile_mosaic: Make, monkeypatch: pytest.MonkeyPatch) -> None:
+    import threading
+
+    from rovermap.overlay import Overlay
+    from rovermap.overlay import plan as plan_module
+
+    waiting = threading.Event()
+
+    class Seen(threading.Event):
+        def wait(self, timeout: float | None = None) -> bool:
+            waiting.set()                              # the second asker waits for the first
+            return super().wait(timeout)
+
+    real_init = plan_module._Flight.__init__
+
+    def init(self: Any) -> None:
+        real_init(self)
+        self.done = Seen()
+
+    monkeypatch.setattr(plan_module._Flight, "__init__", init)
+    proj, pos = _project(tmp_path, one_tile_mosaic)
+    gate = _Gate(MaskStore())
+    calls: list[int] = []
+    tile = gate.tile
+
+    def counted(m: PlacedMosaic, *a: int) -> Any:
+        calls.append(m.point)
+        return tile(m, *a)
+
+    gate.tile = counted  # type: ignore[method-assign,assignment]
+    ov = Overlay(proj.tiles_dir, grid=GRID, masks=gate)
+    ov.sync(proj, pos)
+    out: list[Any] = []
+    ts = [threading.Thread(target=lambda: out.append(ov.plan(0, 0, 0))) for _ in range(2)]
+    ts[0].start()
+    assert gate.entered.wait(30)
+    ts[1].start()
+    assert waiting.wait(30)
+    gate.release.set()
+    for t in ts:
+        t.join(30)
+    assert [p for p, *_ in out[0][0]] == [1] and out[0] == out[1] == (out[0][0], False)
+    assert calls == [1]                                # mosaic 1 covers the tile: one look

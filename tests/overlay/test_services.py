@@ -15,6 +15,7 @@ from tests.conftest import run_async
 
 from rovermap.models import Traverse
 from rovermap.overlay import plan as plan_mod
+from rovermap.overlay.cache import build_masks
 from rovermap.overlay.plan import Overlay, OverlayServices, overlay_plan, overlay_service
 from rovermap.project import Project
 from rovermap.server.app import create_app
@@ -115,3 +116,18 @@ def test_the_server_owns_its_overlay(tmp_path: Path, one_tile_mosaic: Make) -> N
     assert len(plan_mod._SERVICES) == before          # nothing left in the module registry
     for a in apps:
         _site(a).project.close()
+
+
+def test_preload_in_the_background_and_off_by_environment(
+        tmp_path: Path, one_tile_mosaic: Make, monkeypatch: pytest.MonkeyPatch) -> None:
+    proj = _project(tmp_path, one_tile_mosaic)
+    ov = Overlay(proj.tiles_dir, grid=GRID)
+    monkeypatch.setenv("ROVERMAP_OVERLAY_PRELOAD", "0")
+    assert ov.preload(proj) is None
+    monkeypatch.delenv("ROVERMAP_OVERLAY_PRELOAD")
+    build_masks(tmp_path / "tiles" / "mosaic-0")              # a masks file to preload
+    t = ov.preload(proj)
+    assert t is not None
+    t.join(30)
+    assert ov.store.loads == len(proj.mosaics()) and ov.store.builds == 0
+    proj.close()

@@ -162,10 +162,18 @@ def test_corrections_conflicts_and_stream(url):
     assert events[-1]["version"] == v
     assert events[-1]["event"]["point"] == 19
     stale = write("POST", f"{url}/api/corrections",
-                       json={"point": 29, "x": 1.0, "y": 1.0, "base_version": base})
+                       json={"point": 19, "x": 1.0, "y": 1.0, "base_version": base})
     assert stale.status_code == 409
     assert stale.json()["current_version"] == v
     assert "someone else" in stale.json()["error"]
+    # staleness is per location: another location may be moved on the same old base
+    other = write("POST", f"{url}/api/corrections",
+                  json={"point": 29, "x": 1.0, "y": 1.0, "base_version": base})
+    assert other.status_code == 200, other.text
+    undo_stale = write("POST", f"{url}/api/undo", json={"base_version": v})
+    assert undo_stale.status_code == 409  # undo is site-wide: it needs the current version
+    write("POST", f"{url}/api/undo", json={"base_version": other.json()["version"]})
+    v = httpx.get(f"{url}/api/traverse").json()["version"]
     tr = httpx.get(f"{url}/api/traverse").json()
     reported = np.array(tr["reported"]).reshape(-1, 2)
     anchors = {int(k): tuple(xy) for k, xy in tr["anchors"].items()}

@@ -170,12 +170,11 @@ class Connection:
         return cur
 
     def begin_write(self) -> None:
-        self.raw.execute("BEGIN")
-        self.raw.execute("SELECT pg_advisory_xact_lock(%s)", (WRITE_LOCK,))
+        # one round trip each (the simple query protocol runs both statements)
+        self.raw.execute(f"BEGIN; SELECT pg_advisory_xact_lock({WRITE_LOCK})")
 
     def commit_write(self) -> None:
-        self.raw.execute(f"NOTIFY {CHANNEL}")
-        self.raw.execute("COMMIT")
+        self.raw.execute(f"NOTIFY {CHANNEL}; COMMIT")
 
     def rollback(self) -> None:
         self.raw.execute("ROLLBACK")

@@ -23,9 +23,15 @@ the plans of the map tiles meeting its old or new footprint.
 from __future__ import annotations
 
 import json
+import math
 import os
+import re
+import struct
+import threading
+import zipfile
+import zlib
 from collections import OrderedDict
-from collections.abc import Hashable, Mapping
+from collections.abc import Hashable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -34,7 +40,7 @@ import numpy as np
 from PIL import Image
 
 from ..build import atomic_file
-from ..errors import InputError, InputNotFoundError
+from ..errors import InputError, InputNotFoundError, RovermapError
 from .cull import BoolArray, binarize
 from .index import Bounds, MapGrid, PlacedMosaic, check_info, intersects, level_tiles
 
@@ -155,6 +161,77 @@ def build_masks(pyramid_dir: str | os.PathLike[str], factor: int = 1) -> Path:
     return out
 
 
+_NPY_HEADER = re.compile(
+    r"\{'descr': '([<>|=]?[a-zA-Z]\d*)', 'fortran_order': False, 'shape': \(([\d, ]*)\), \}")
+
+
+def read_npz(path: Path) -> dict[str, np.ndarray]:
+    """The arrays of an ``.npz`` file, as ``np.load`` gives them, at a tenth of its cost.
+
+    ``np.load`` goes through :mod:`zipfile` and ``ast.literal_eval`` for every member: about
+    3 ms for a ``masks.npz`` of nine small arrays, which made loading the masks the larger half
+    of a cold plan's work (``benchmarks/team.py``, cold pass).  This reads the file in one
+    call, walks the zip central directory with :mod:`struct`, inflates each member with
+    :mod:`zlib` and parses the ``.npy`` header (format 1.0, C order) with one regular
+    expression.  Anything else (zip64, other compression, other headers, object arrays) is
+    left to ``np.load``.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     p = Path(d) / "a.npz"
+    ...     np.savez_compressed(p, a=np.arange(6).reshape(2, 3), t=np.array("x"))
+    ...     got = read_npz(p)
+    >>> got["a"].tolist(), str(got["t"])
+    ([[0, 1, 2], [3, 4, 5]], 'x')
+    """
+    data = path.read_bytes()
+    try:
+        return _parse_npz(data)
+    except (ValueError, KeyError, struct.error, zlib.error):
+        with np.load(path) as f:
+            return {k: f[k] for k in f.files}
+
+
+def _parse_npz(data: bytes) -> dict[str, np.ndarray]:
+    end = data.rfind(b"PK\x05\x06", max(0, len(data) - 65_557))
+    if end < 0:
+        raise ValueError("no zip end record")
+    n, _, cd = struct.unpack_from("<HII", data, end + 10)
+    out: dict[str, np.ndarray] = {}
+    for _ in range(n):
+        if data[cd: cd + 4] != b"PK\x01\x02":
+            raise ValueError("bad central directory")
+        method, = struct.unpack_from("<H", data, cd + 10)
+        csize, usize, nlen, xlen, clen = struct.unpack_from("<IIHHH", data, cd + 20)
+        off, = struct.unpack_from("<I", data, cd + 42)
+        name = data[cd + 46: cd + 46 + nlen].decode()
+        cd += 46 + nlen + xlen + clen
+        if data[off: off + 4] != b"PK\x03\x04" or 0xFFFFFFFF in (csize, usize, off):
+            raise ValueError("zip64 or bad local header")
+        lnlen, lxlen = struct.unpack_from("<HH", data, off + 26)
+        start = off + 30 + lnlen + lxlen
+        raw = data[start: start + csize]
+        if method == 8:
+            raw = zlib.decompress(raw, -15)
+        elif method != 0:
+            raise ValueError(f"zip method {method}")
+        if len(raw) != usize or raw[:8] != b"\x93NUMPY\x01\x00" or not name.endswith(".npy"):
+            raise ValueError("not an npy 1.0 member")
+        hlen, = struct.unpack_from("<H", raw, 8)
+        m = _NPY_HEADER.fullmatch(raw[10: 10 + hlen].decode("latin1").rstrip(" \n"))
+        if m is None:
+            raise ValueError("unusual npy header")
+        shape = tuple(int(v) for v in m.group(2).replace(",", " ").split())
+        dtype = np.dtype(m.group(1))
+        a = np.frombuffer(raw, dtype, offset=10 + hlen)
+        if a.size != math.prod(shape):
+            raise ValueError("npy size")
+        out[name[:-4]] = a.reshape(shape)
+    return out
+
+
 @dataclass
 class MosaicMasks:
     """The loaded ``masks.npz`` of one mosaic."""
@@ -171,17 +248,19 @@ class MosaicMasks:
 
     @classmethod
     def load(cls, path: Path) -> MosaicMasks:
-        with np.load(path) as f:
-            tiles = f["tiles"]
-            nonempty = f["nonempty"]
-            rows: dict[tuple[int, int, int], int] = {}
-            k = 0
-            for t, ne in zip(tiles.tolist(), nonempty.tolist(), strict=True):
-                rows[(t[0], t[1], t[2])] = k if ne else -1
-                k += int(ne)
-            factor = int(f["factor"])
-            return cls(path, factor, int(f["tile_size"]) // factor, rows,
-                       f["may"], f["sure"], f["sure_row"].tolist(), path.stat().st_size)
+        return cls.from_arrays(path, read_npz(path))
+
+    @classmethod
+    def from_arrays(cls, path: Path, f: Mapping[str, np.ndarray]) -> MosaicMasks:
+        """The masks from the arrays of their file (:func:`read_npz`)."""
+        rows: dict[tuple[int, int, int], int] = {}
+        k = 0
+        for t, ne in zip(f["tiles"].tolist(), f["nonempty"].tolist(), strict=True):
+            rows[(t[0], t[1], t[2])] = k if ne else -1
+            k += int(ne)
+        factor = int(f["factor"])
+        return cls(path, factor, int(f["tile_size"]) // factor, rows,
+                   f["may"], f["sure"], f["sure_row"].tolist(), path.stat().st_size)
 
     def exists(self, z: int, x: int, y: int) -> bool:
         return (z, x, y) in self.rows
@@ -202,64 +281,133 @@ class MosaicMasks:
         sure = np.unpackbits(self.sure[j], count=n * n).reshape(n, n).view(bool)
         return may, sure
 
+    def packed(self, z: int, x: int, y: int) -> tuple[np.ndarray, np.ndarray | None] | None:
+        """``(may, sure)`` of a tile as packed bits (``np.packbits`` of the ``cells x cells``
+        mask; ``sure`` None when it equals ``may``), None when it has no data or no file."""
+        i = self.rows.get((z, x, y), -1)
+        if i < 0:
+            return None
+        j = self.sure_row[i]
+        return self.may[i], (None if j < 0 else self.sure[j])
+
 
 class MaskStore:
     """Loads ``masks.npz`` files lazily (building missing or stale ones with ``factor``) and
-    keeps the ``capacity`` most recently used mosaics in memory."""
+    keeps the ``capacity`` most recently used mosaics in memory.
+
+    Thread-safe: a mosaic's file is loaded (or built) once however many threads ask for it at
+    the same time, and threads asking for other mosaics meanwhile are not held up.
+    """
 
     def __init__(self, capacity: int = 512, factor: int = 1) -> None:
         self.capacity = capacity
         self.factor = factor
         self._lru: OrderedDict[Path, MosaicMasks] = OrderedDict()
+        self._lock = threading.Lock()
+        self._loading: dict[Path, threading.Event] = {}
         self.loads = 0
         self.builds = 0
         self.missing: set[Path] = set()
 
     def masks(self, pyramid_dir: Path) -> MosaicMasks:
-        m = self._lru.get(pyramid_dir)
-        if m is not None:
-            self._lru.move_to_end(pyramid_dir)
+        while True:
+            with self._lock:
+                m = self._lru.get(pyramid_dir)
+                if m is not None:
+                    self._lru.move_to_end(pyramid_dir)
+                    return m
+                busy = self._loading.get(pyramid_dir)
+                if busy is None:
+                    mine = self._loading[pyramid_dir] = threading.Event()
+            if busy is None:
+                break
+            busy.wait()  # another thread loads it; then take it from the LRU (or load it)
+        try:
+            path = pyramid_dir / MASKS_NAME
+            arrays = self._fresh(path, pyramid_dir)
+            built = arrays is None
+            if arrays is None:
+                build_masks(pyramid_dir, self.factor)
+                arrays = read_npz(path)
+            m = MosaicMasks.from_arrays(path, arrays)
+            with self._lock:
+                self.builds += built
+                self.loads += 1
+                self._lru[pyramid_dir] = m
+                while len(self._lru) > self.capacity:
+                    self._lru.popitem(last=False)
             return m
-        path = pyramid_dir / MASKS_NAME
-        if not self._fresh(path, pyramid_dir):
-            build_masks(pyramid_dir, self.factor)
-            self.builds += 1
-        m = MosaicMasks.load(path)
-        self.loads += 1
-        self._lru[pyramid_dir] = m
-        while len(self._lru) > self.capacity:
-            self._lru.popitem(last=False)
-        return m
+        finally:
+            with self._lock:
+                self._loading.pop(pyramid_dir, None)
+            mine.set()
 
-    def _fresh(self, path: Path, pyramid_dir: Path) -> bool:
+    def _fresh(self, path: Path, pyramid_dir: Path) -> dict[str, np.ndarray] | None:
+        """The arrays of ``path`` (read once) if it is up to date with the pyramid, else None."""
         try:
             if path.stat().st_mtime_ns < (pyramid_dir / "pyramid.json").stat().st_mtime_ns:
-                return False
-            with np.load(path) as f:
-                return (int(f["format"]) == MASKS_FORMAT and int(f["factor"]) == self.factor
-                        and str(f["pyramid"]) == _pyramid_text(pyramid_dir))
-        except (OSError, KeyError, ValueError):
-            return False
+                return None
+            f = read_npz(path)
+            ok = (int(f["format"]) == MASKS_FORMAT and int(f["factor"]) == self.factor
+                  and str(f["pyramid"]) == _pyramid_text(pyramid_dir))
+            return f if ok else None
+        except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile):
+            return None  # unreadable: rebuilt
+
+    def preload(self, pyramid_dirs: Sequence[Path]) -> int:
+        """Load the masks files of ``pyramid_dirs`` (at most :attr:`capacity`) that exist and
+        are not older than their pyramid; return how many were loaded.  A warm-up, e.g. in a
+        background thread at server start (:meth:`~.plan.Overlay.preload`): plans asked for
+        meanwhile load what they need themselves, each file once (:meth:`masks`); missing
+        or stale files are left to them (building one decodes every tile of its pyramid)."""
+        n = 0
+        for d in pyramid_dirs[: self.capacity]:
+            try:
+                if self._known(d) or (d / MASKS_NAME).stat().st_mtime_ns \
+                        < (d / "pyramid.json").stat().st_mtime_ns:
+                    continue
+                self.masks(d)
+                n += 1
+            except (OSError, RovermapError):  # gone or bad meanwhile: a plan will say so
+                continue
+        return n
 
     def forget(self, pyramid_dir: Path) -> None:
-        self._lru.pop(pyramid_dir, None)
+        with self._lock:
+            self._lru.pop(pyramid_dir, None)
+
+    def _known(self, pyramid_dir: Path) -> bool:
+        with self._lock:
+            return pyramid_dir in self._lru
+
+    def for_mosaic(self, mosaic: PlacedMosaic) -> MosaicMasks | None:
+        """The mosaic's masks; None when it has no complete pyramid yet (counted in
+        :attr:`missing`; a client would get 404s)."""
+        d = mosaic.pyramid_dir
+        if d is None:
+            raise InputError(f"mosaic {mosaic.point} has no pyramid folder")
+        with self._lock:
+            m = self._lru.get(d)
+            if m is not None:
+                self._lru.move_to_end(d)
+                return m
+        if not (d / "pyramid.json").exists():
+            with self._lock:
+                self.missing.add(d)
+            return None
+        return self.masks(d)
 
     def tile(self, mosaic: PlacedMosaic, z: int, x: int, y: int
              ) -> tuple[BoolArray, BoolArray] | None:
         """The tile's ``(may, sure)`` masks; None when it has no data, no file, or its mosaic
-        has no complete pyramid yet (counted in :attr:`missing`; a client would get 404s)."""
-        d = mosaic.pyramid_dir
-        if d is None:
-            raise InputError(f"mosaic {mosaic.point} has no pyramid folder")
-        if d not in self._lru and not (d / "pyramid.json").exists():
-            self.missing.add(d)
-            return None
-        return self.masks(d).tile(z, x, y)
+        has no complete pyramid yet (:meth:`for_mosaic`)."""
+        m = self.for_mosaic(mosaic)
+        return None if m is None else m.tile(z, x, y)
 
     def has_data(self, mosaic: PlacedMosaic, z: int, x: int, y: int) -> bool:
         """Whether the tile exists and has a valid pixel (without unpacking its mask)."""
         d = mosaic.pyramid_dir
-        if d is None or (d not in self._lru and not (d / "pyramid.json").exists()):
+        if d is None or (not self._known(d) and not (d / "pyramid.json").exists()):
             return False
         return self.masks(d).has_data(z, x, y)
 

@@ -32,6 +32,7 @@ map pixels' centres, as :func:`composite` draws it.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -40,6 +41,8 @@ import numpy.typing as npt
 from .index import Bounds
 
 BoolArray = npt.NDArray[np.bool_]
+Cells = npt.NDArray[np.intp] | slice
+"""The cells one axis of a window samples: consecutive ones as a slice."""
 
 
 def binarize(rgba: np.ndarray) -> BoolArray:
@@ -79,16 +82,30 @@ def has_block(new: BoolArray, k: int, edges: tuple[bool, bool, bool, bool] = (Tr
         return bool(new.any())
     before, after = k // 2, k - 1 - k // 2
     top, bottom, left, right = edges
-    a = np.pad(new, ((before if top else 0, after if bottom else 0),
-                     (before if left else 0, after if right else 0)), constant_values=True)
-    h, w = a.shape
-    if h < k or w < k:
+    h, w = new.shape
+    pt, pb = (before if top else 0), (after if bottom else 0)
+    pl, pr = (before if left else 0), (after if right else 0)
+    hh, ww = h + pt + pb, w + pl + pr
+    if hh < k or ww < k:
         return False
-    r = a[:, : w - k + 1].copy()
-    for i in range(1, k):
+    if (pt or pb or pl or pr) and h >= k and w >= k and _block_inside(new, k):
+        return True  # a block inside is one with the borders too: skip the padding
+    if pt or pb or pl or pr:  # the flagged borders, set (np.pad costs ten times more)
+        a = np.ones((hh, ww), dtype=bool)
+        a[pt: pt + h, pl: pl + w] = new
+    else:
+        a = new
+    return _block_inside(a, k)
+
+
+def _block_inside(a: BoolArray, k: int) -> bool:
+    """Whether ``a`` holds a ``k x k`` block of set pixels (nothing beyond its edges)."""
+    h, w = a.shape
+    r = a[:, : w - k + 1] & a[:, 1: w - k + 2]
+    for i in range(2, k):
         r &= a[:, i: w - k + 1 + i]
-    c = r[: h - k + 1].copy()
-    for i in range(1, k):
+    c = r[: h - k + 1] & r[1: h - k + 2]
+    for i in range(2, k):
         c &= r[i: h - k + 1 + i]
     return bool(c.any())
 
@@ -154,10 +171,72 @@ def sample_indices(n: int, offset: float, size: float, length: int) -> tuple[int
     j1 = min(length, math.ceil(offset + size - 0.5 - 1e-9))
     if j1 <= j0:
         return j0, np.zeros(0, dtype=np.intp)
+    # (j + 0.5 - offset) * (n / size), floored, in place: this runs for every candidate
+    # tile of every plan, where numpy's per-call overhead is most of the cost
     j = np.arange(j0, j1, dtype=np.float64)
-    u = np.floor((j + 0.5 - offset) * (n / size)).astype(np.intp)
-    np.clip(u, 0, n - 1, out=u)
+    j += 0.5
+    j -= offset
+    j *= n / size
+    np.floor(j, out=j)
+    u = j.astype(np.intp)
+    np.minimum(u, n - 1, out=u)
+    np.maximum(u, 0, out=u)
     return j0, u
+
+
+def unit_cells(n: int, offset: float, size: float, length: int
+               ) -> tuple[int, int, slice] | None:
+    """:func:`sample_indices` without numpy when a map pixel spans 1 or 2 tile cells (up to
+    float error): ``(j0, j1, cells)``, map pixels ``[j0, j1)`` reading the cells of the slice
+    ``cells`` (step 1 or 2), or None when that cannot be told exactly this way (then use
+    :func:`sample_indices`).
+
+    Pixel ``j`` reads cell ``floor(fl(fl((j + 1/2) - o) * s))``, ``s = n / size`` and ``fl``
+    the float rounding.  Write ``o = q + f``, ``q = floor(o)``, ``d = 1/2 - f`` in
+    ``(-1/2, 1/2]``: the exact value is ``s (j - q + d)``.  Let ``S`` be the integer nearest
+    ``s`` (1 or 2) and ``X`` a bound of ``|j - q + d|`` over the pixels; the float result
+    differs from ``S (j - q) + S d`` by at most ``E = X |s - S| + 2 S X 2**-52`` (the deviation
+    of ``s``, two roundings).  When ``S d`` is farther than ``E + 1e-12`` from every integer,
+    the cell is exactly ``S (j - q) + floor(S d)``: an arithmetic sequence of step ``S``.
+    (With ``s == 1`` exactly and ``d >= 0`` no rounding crosses an integer either: the value
+    lies in ``[j - q, j - q + 1/2]`` and integers are floats.)  None also when the cells would
+    need clipping to ``[0, n)``.
+
+    Examples
+    --------
+    >>> unit_cells(4, 1.0, 4.0, 6), sample_indices(4, 1.0, 4.0, 6)
+    ((1, 5, slice(0, 4, 1)), (1, array([0, 1, 2, 3])))
+    >>> unit_cells(4, 1.7, 4.0, 6), sample_indices(4, 1.7, 4.0, 6)
+    ((2, 6, slice(0, 4, 1)), (2, array([0, 1, 2, 3])))
+    >>> unit_cells(8, 0.2, 4.0, 6), sample_indices(8, 0.2, 4.0, 6)
+    ((0, 4, slice(0, 7, 2)), (0, array([0, 2, 4, 6])))
+    >>> unit_cells(4, 1.0, 8.0, 6) is None          # a cell spans 2 pixels: not a slice
+    True
+    """
+    sc = n / size
+    big = 2 if sc > 1.5 else 1
+    if abs(sc - big) > 1e-9 or not -1e6 < offset < 1e6:
+        return None
+    q = math.floor(offset)
+    d = 0.5 - (offset - q)
+    j0 = max(0, math.ceil(offset - 0.5 - 1e-9))
+    j1 = min(length, math.ceil(offset + size - 0.5 - 1e-9))
+    if j1 <= j0:
+        return j0, j0, slice(0, 0)
+    if sc == 1.0 and d >= 0:
+        c = -q
+    else:
+        x = max(abs(j0 - q + d), abs(j1 - 1 - q + d)) + 1.0
+        err = x * abs(sc - big) + 2 * big * x * 2.0**-52 + 1e-12
+        v = big * d
+        fv = math.floor(v)
+        if v - fv <= err or fv + 1 - v <= err:
+            return None
+        c = -big * q + fv
+    first, last = big * j0 + c, big * (j1 - 1) + c
+    if first < 0 or last > n - 1:
+        return None
+    return j0, j1, slice(first, last + 1, big)
 
 
 @dataclass(frozen=True)
@@ -201,8 +280,11 @@ def window(placement: Placement, n: int, shape: tuple[int, int]) -> Window:
     """
     r0, rows = sample_indices(n, placement.row, placement.size, shape[0])
     c0, cols = sample_indices(n, placement.col, placement.size, shape[1])
+    # consecutive cells: first the cheap necessary condition (a non-decreasing sequence)
     unit = (rows.size > 0 and cols.size > 0
-            and bool(np.all(np.diff(rows) == 1)) and bool(np.all(np.diff(cols) == 1)))
+            and int(rows[-1]) - int(rows[0]) == rows.size - 1
+            and int(cols[-1]) - int(cols[0]) == cols.size - 1
+            and bool((np.diff(rows) == 1).all()) and bool((np.diff(cols) == 1).all()))
     return Window(r0, c0, rows, cols, unit)
 
 
@@ -212,7 +294,16 @@ class CoverageCuller:
     Feed candidates top-most first (module docstring); :meth:`feed` answers whether to draw the
     tile, :attr:`is_done` turns true once the map tile is fully covered, after which no further
     candidate can add anything and need not even be fetched (after rio-tiler's
-    ``MosaicMethodBase``).
+    ``MosaicMethodBase``).  :meth:`hidden` tells, from a placement alone, that a tile cannot
+    add anything (its window is already covered), so that its mask need not even be loaded.
+
+    The decisions are exactly those of the reference ``adds_coverage(window.sample(M), C)``
+    on the tile's :func:`window` (tests/overlay/test_exact.py checks it); the work is
+    arranged for few numpy calls, which is what a plan's cost is made of: sampling indices
+    computed once per placement axis (tiles of one mosaic in one row or column share them),
+    a view instead of a copy when the map and the tile have the same resolution, the
+    coverage test on the window before any mask is unpacked, and no padding for the
+    erosion (:func:`has_block`).
 
     Examples
     --------
@@ -230,37 +321,122 @@ class CoverageCuller:
         self.covered: BoolArray = np.zeros(shape, dtype=bool)
         self._n_covered = 0
         self._size = shape[0] * shape[1]
+        self._axes: dict[tuple[int, float, float, int], tuple[int, int, Cells]] = {}
 
     @property
     def is_done(self) -> bool:
         return self._n_covered >= self._size
+
+    def hidden(self, placement: Placement) -> bool:
+        """Whether a tile at ``placement`` certainly adds nothing: the map tile is
+        done, the tile lies outside it, or every map pixel of its window is covered already
+        (then ``M \\ C`` is empty whatever its mask ``M``)."""
+        if self._n_covered >= self._size:
+            return True
+        h, w = self.shape
+        j0 = max(0, math.ceil(placement.row - 0.5 - 1e-9))
+        j1 = min(h, math.ceil(placement.row + placement.size - 0.5 - 1e-9))
+        i0 = max(0, math.ceil(placement.col - 0.5 - 1e-9))
+        i1 = min(w, math.ceil(placement.col + placement.size - 0.5 - 1e-9))
+        if j1 <= j0 or i1 <= i0:
+            return True
+        # fewer pixels covered in all than the window has: it cannot be covered (no numpy)
+        if (j1 - j0) * (i1 - i0) > self._n_covered:
+            return False
+        return bool(self.covered[j0:j1, i0:i1].all())
 
     def feed(self, tile_mask: BoolArray, placement: Placement,
              sure: BoolArray | None = None) -> bool:
         """Whether to draw a tile whose data mask is ``tile_mask`` (an upper bound when masks
         are coarse) placed at ``placement``; ``sure`` (default ``tile_mask``) is the part it
         certainly covers, added to the coverage when the tile is drawn."""
-        if self.is_done:
+        if self._n_covered >= self._size:
             return False
-        w = window(placement, tile_mask.shape[0], self.shape)
-        if w.empty:
+        n = tile_mask.shape[0]
+        r0, r1, rows = self._sampler(n, placement.row, placement.size, self.shape[0])
+        c0, c1, cols = self._sampler(n, placement.col, placement.size, self.shape[1])
+        if r1 <= r0 or c1 <= c0:
             return False
-        sl = w.slices
-        cov = self.covered[sl]
-        new = w.sample(tile_mask) & ~cov
+        return self._decide(tile_mask, None if sure is tile_mask else sure, rows, cols,
+                            r0, r1, c0, c1)
+
+    def feed_packed(self, n: int, may: np.ndarray, sure: np.ndarray | None,
+                    placement: Placement) -> bool:
+        """:meth:`feed` for masks packed as ``np.packbits(mask.ravel())`` (``n x n`` cells;
+        ``sure`` None: the same as ``may``), unpacking only the rows the window reads, and
+        ``sure`` only when the tile is drawn."""
+        if self._n_covered >= self._size:
+            return False
+        r0, r1, rows = self._sampler(n, placement.row, placement.size, self.shape[0])
+        c0, c1, cols = self._sampler(n, placement.col, placement.size, self.shape[1])
+        if r1 <= r0 or c1 <= c0:
+            return False
+        lo, hi, local = 0, n, rows
+        if isinstance(rows, slice) and n % 8 == 0:
+            lo, hi = rows.start, rows.stop
+            local = slice(0, hi - lo, rows.step)
+        b = n // 8 if n % 8 == 0 else 0
+
+        def unpack(p: np.ndarray) -> BoolArray:
+            bits = np.unpackbits(p[lo * b: hi * b]) if b else np.unpackbits(p, count=n * n)
+            out: BoolArray = bits.view(bool).reshape(hi - lo, n)
+            return out
+
+        return self._decide(unpack(may), None if sure is None else (lambda: unpack(sure)),
+                            local, cols, r0, r1, c0, c1)
+
+    def _decide(self, may: BoolArray, sure: BoolArray | Callable[[], BoolArray] | None,
+                rows: Cells, cols: Cells, r0: int, r1: int, c0: int, c1: int) -> bool:
+        """The decision on map window ``[r0, r1) x [c0, c1)`` reading cells ``rows, cols``
+        of the masks (``sure`` None: as ``may``; a callable: made when needed)."""
+        cov = self.covered[r0:r1, c0:c1]
+        new = _new_pixels(may, rows, cols, cov)
         if not new.any():
             return False
         if self.erosion > 1:
             # Only the window can hold new pixels; beyond it lie unset map pixels, except past
             # the map tile's own edges, which count as set (see adds_coverage).
-            edges = (sl[0].start == 0, sl[0].stop == self.shape[0],
-                     sl[1].start == 0, sl[1].stop == self.shape[1])
+            edges = (r0 == 0, r1 == self.shape[0], c0 == 0, c1 == self.shape[1])
             if not has_block(new, self.erosion, edges):
                 return False
-        add = w.sample(tile_mask if sure is None else sure) & ~cov
+        if sure is not None:
+            add = _new_pixels(sure() if callable(sure) else sure, rows, cols, cov)
+        else:
+            add = new
         self._n_covered += int(np.count_nonzero(add))
         cov |= add
         return True
+
+    def _sampler(self, n: int, offset: float, size: float, length: int
+                 ) -> tuple[int, int, Cells]:
+        """Map pixels ``[j0, j1)`` of one axis inside the map tile and the cells they sample
+        (:func:`sample_indices`): a slice when those are consecutive, else the index array;
+        kept per placement axis for this map tile."""
+        key = (n, offset, size, length)
+        got = self._axes.get(key)
+        if got is not None:
+            return got
+        got = unit_cells(n, offset, size, length)
+        if got is not None:
+            self._axes[key] = got
+            return got
+        j0, u = sample_indices(n, offset, size, length)
+        j1 = j0 + u.size
+        cells: Cells = u
+        if u.size and int(u[-1]) - int(u[0]) == u.size - 1 and bool((np.diff(u) == 1).all()):
+            cells = slice(int(u[0]), int(u[-1]) + 1)
+        out = self._axes[key] = (j0, j1, cells)
+        return out
+
+
+def _new_pixels(a: BoolArray, rows: Cells, cols: Cells, cov: BoolArray) -> BoolArray:
+    """``a[rows][:, cols] & ~cov``, a new array: the pixels a tile mask ``a`` sampled
+    nearest-neighbour (:class:`Window`) sets that the coverage ``cov`` does not."""
+    a = a[rows] if isinstance(rows, slice) else np.take(a, rows, axis=0)
+    if isinstance(cols, slice):
+        return np.greater(a[:, cols], cov)
+    t = np.take(a, cols, axis=1)
+    return np.greater(t, cov, out=t)
 
 
 def composite(view: np.ndarray, tile: np.ndarray, placement: Placement) -> None:

@@ -120,6 +120,25 @@ class PlacedMosaic:
     draw_order: int
     position: tuple[float, float]
     pyramid_dir: Path | None = field(default=None, compare=False, hash=False)
+    _levels: dict[tuple[float, str], tuple[int, float, float, float, int, int]] = field(
+        default_factory=dict, init=False, compare=False, hash=False, repr=False)
+
+    def level(self, map_resolution: float, z_choice: ZChoice = "finer"
+              ) -> tuple[int, float, float, float, int, int]:
+        """``(mz, s, x0, y1, nx, ny)`` at map resolution ``m``: the level to draw
+        (:func:`choose_level`), its tile span ``s`` in metres, the placed top-left corner
+        ``(x0, y1)`` and its tile columns and rows (:func:`level_tiles`); computed once per
+        resolution, with the same operations as :func:`mosaic_tile_range`."""
+        key = (map_resolution, z_choice)
+        got = self._levels.get(key)
+        if got is None:
+            info = self.info
+            mz = choose_level(info, map_resolution, z_choice)
+            r = float(info["resolution"]) * 2 ** (int(info["max_zoom"]) - mz)
+            got = self._levels[key] = (
+                mz, int(info["tile_size"]) * r, self.position[0] + float(info["extent"][0]),
+                self.position[1] + float(info["extent"][3]), *level_tiles(info, mz))
+        return got
 
     @property
     def max_zoom(self) -> int:

@@ -13,10 +13,11 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import threading
 import weakref
 from collections import OrderedDict
-from collections.abc import Mapping, Sequence
+from collections.abc import Hashable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol
@@ -26,8 +27,9 @@ import numpy as np
 from ..errors import InputError
 from ..layers import Layer
 from .cache import MaskStore, OverlayCache
-from .cull import BoolArray, CoverageCuller, placement_for
+from .cull import BoolArray, CoverageCuller, Placement
 from .index import (
+    _EPS,
     Bounds,
     MapGrid,
     MosaicIndex,
@@ -45,6 +47,8 @@ PlanEntry = tuple[int, int, int, int]
 DEFAULT_GRID = MapGrid()
 DEFAULT_EROSION = 3
 WITHOUT_CACHE = 4096
+PLANS_AT_ONCE = max(1, int(os.environ.get("ROVERMAP_OVERLAY_PLANS_AT_ONCE", "1") or 1))
+"""Uncached plans computed at the same time by one :class:`Overlay` (:meth:`Overlay.plan`)."""
 """Plans kept for the location being dragged (:meth:`Overlay.plan` ``without``)."""
 
 
@@ -95,9 +99,21 @@ def plan_tile(index: MosaicIndex, masks: MaskSource, map_tile_bounds: Bounds,
     [(1, 0, 0, 0), (2, 0, 0, 0), (3, 0, 0, 0)]
     """
     st = stats if stats is not None else PlanStats()
-    cands = list(candidate_tiles(index, map_tile_bounds, map_resolution, z_choice))
-    st.candidates += len(cands)
-    if not cull:
+    if cull:
+        # mosaic_tile_range, inlined (the same operations on the same floats)
+        bx0, by0, bx1, by1 = map_tile_bounds
+        levels = []
+        for m in index.query(map_tile_bounds):
+            mz, s, x0, y1, nx, ny = m.level(map_resolution, z_choice)
+            r = (max(0, math.floor((bx0 - x0) / s + _EPS)),
+                 min(nx - 1, math.ceil((bx1 - x0) / s - _EPS) - 1),
+                 max(0, math.floor((y1 - by1) / s + _EPS)),
+                 min(ny - 1, math.ceil((y1 - by0) / s - _EPS) - 1))
+            st.candidates += max(0, r[1] - r[0] + 1) * max(0, r[3] - r[2] + 1)
+            levels.append((m, mz, s, x0, y1, r))
+    else:
+        cands = list(candidate_tiles(index, map_tile_bounds, map_resolution, z_choice))
+        st.candidates += len(cands)
         has = getattr(masks, "has_data", None) or (lambda *a: masks.tile(*a) is not None)
         out = [(m.point, mz, mx, my) for m, mz, mx, my in cands if has(m, mz, mx, my)]
         st.with_data += len(out)
@@ -105,17 +121,42 @@ def plan_tile(index: MosaicIndex, masks: MaskSource, map_tile_bounds: Bounds,
         return out
     culler = CoverageCuller((tile_size, tile_size), erosion)
     chosen: list[PlanEntry] = []
-    for m, mz, mx, my in reversed(cands):
+    for_mosaic = getattr(masks, "for_mosaic", None)
+    mres = map_resolution
+    for m, mz, s, x0, y1, (mx0, mx1, my0, my1) in reversed(levels):
         if culler.is_done:
             st.done_early = True
             break
-        t = masks.tile(m, mz, mx, my)
-        if t is None:
-            continue
-        st.fed += 1
-        pl = placement_for(m.tile_bounds(mz, mx, my), map_tile_bounds, map_resolution)
-        if culler.feed(t[0], pl, t[1]):
-            chosen.append((m.point, mz, mx, my))
+        # mosaic_tile_bounds and placement_for, inlined likewise
+        got: Any = None  # this mosaic's masks, loaded at its first tile that is not hidden
+        for my in range(my1, my0 - 1, -1):
+            ty1 = round(y1 - my * s, 9)
+            row = (by1 - ty1) / mres
+            for mx in range(mx1, mx0 - 1, -1):
+                if culler.is_done:
+                    st.done_early = True
+                    break
+                tx0 = round(x0 + mx * s, 9)
+                pl = Placement((tx0 - bx0) / mres, row, (round(x0 + (mx + 1) * s, 9) - tx0)
+                               / mres)
+                if culler.hidden(pl):
+                    continue
+                if for_mosaic is None:
+                    t = masks.tile(m, mz, mx, my)
+                    if t is None:
+                        continue
+                    st.fed += 1
+                    drawn = culler.feed(t[0], pl, t[1])
+                else:
+                    if got is None:
+                        got = for_mosaic(m) or False
+                    pk = got.packed(mz, mx, my) if got else None
+                    if pk is None:
+                        continue
+                    st.fed += 1
+                    drawn = culler.feed_packed(got.cells, pk[0], pk[1], pl)
+                if drawn:
+                    chosen.append((m.point, mz, mx, my))
     chosen.reverse()
     st.drawn += len(chosen)
     return chosen
@@ -145,12 +186,20 @@ def _position(p: Any) -> tuple[float, float] | None:
     return (x, y) if math.isfinite(x) and math.isfinite(y) else None
 
 
+class _Flight:
+    """A plan being computed: whoever asks for the same one meanwhile waits for it."""
+
+    def __init__(self) -> None:
+        self.done = threading.Event()
+        self.plan: list[PlanEntry] | None = None
+
+
 class Overlay:
     """The dynamic overlay of one project: footprint index, mask store and plan cache.
 
     :meth:`update` takes the current mosaics (placed at their current positions) and
     invalidates exactly the cached plans they affect; :meth:`plan` answers one map tile.
-    Thread-safe (one lock).
+    Thread-safe: one lock guards the index and the caches; plans are computed outside it.
     """
 
     def __init__(self, tiles_dir: Path | None = None, *, grid: MapGrid = DEFAULT_GRID,
@@ -168,6 +217,14 @@ class Overlay:
         self.version: Any = None
         self._key: Any = None
         self._lock = threading.RLock()
+        self._computing: dict[tuple[Any, ...], _Flight] = {}
+        # Plans computed at once (the others queue here, first come first served): many at
+        # once only share one interpreter lock, and each numpy call that lets it go waits up
+        # to a switch interval to get it back, so 64 at once took 2-3x longer than in turn
+        # (benchmarks/team.py, cold plans).
+        self._compute = threading.Semaphore(PLANS_AT_ONCE)
+        self._urls: dict[tuple[str, int], str] = {}
+        self._fast: tuple[Any, Hashable] | None = None
         self._rows: list[dict[str, Any]] | None = None
         # (point, the index it was derived from, the index without it, its plans)
         self._without: tuple[int, MosaicIndex, MosaicIndex,
@@ -201,45 +258,116 @@ class Overlay:
 
         ``without``: plan as if that location had no mosaic (the client draws a mosaic being
         dragged itself, half transparent on top, so what lay under it must show through).
-        """
-        with self._lock:
-            b = self.grid.tile_bounds(z, x, y)
-            if without is not None and without in self.index.by_point:
-                return self._plan_without(int(without), z, x, y, b, stats)
-            sig = self.signature(b)
-            got = self.cache.get((z, x, y), sig)
-            if got is not None:
-                return got, True
-            plan = plan_tile(self.index, self.masks, b, self.grid.resolution(z),
-                             z_choice=self.z_choice, erosion=self.erosion,
-                             tile_size=self.grid.tile_size, stats=stats)
-            self.cache.put((z, x, y), sig, plan)
-            return plan, False
 
-    def _plan_without(self, point: int, z: int, x: int, y: int, b: Bounds,
-                      stats: PlanStats | None) -> tuple[list[PlanEntry], bool]:
+        Plans are computed outside the lock, several at a time (masks load once each,
+        :class:`~.cache.MaskStore`): a cached plan never waits for an uncached one, and the
+        same plan asked for again while it is computed is computed once.  A plan is computed
+        on the index current when it was asked for, and kept only if that index is still
+        current when it is done.
+        """
+        b = self.grid.tile_bounds(z, x, y)
+        key = (z, x, y)
+        with self._lock:
+            index = self.index
+            drag = None
+            if without is not None and without in index.by_point:
+                drag = self._without_state(int(without))
+                index = drag[2]
+                sig = tuple(m.signature for m in index.query(b))
+                got = drag[3].get(key)
+                if got is not None and got[0] == sig:
+                    return got[1], True
+            else:
+                sig = tuple(m.signature for m in index.query(b))
+                cached = self.cache.get(key, sig)
+                if cached is not None:
+                    return cached, True
+            # one computation per map tile and mosaics at a time: later askers wait for it
+            flight = (key, sig, drag is not None)
+            other = self._computing.get(flight)
+            if other is None:
+                mine = self._computing[flight] = _Flight()
+        if other is not None:
+            other.done.wait()
+            if other.plan is not None:
+                return other.plan, False
+            return self.plan(z, x, y, stats=stats, without=without)  # it failed: try again
+        try:
+            with self._compute:
+                plan = plan_tile(index, self.masks, b, self.grid.resolution(z),
+                                 z_choice=self.z_choice, erosion=self.erosion,
+                                 tile_size=self.grid.tile_size, stats=stats)
+            mine.plan = plan
+            with self._lock:
+                if drag is None:
+                    if self.index is index:
+                        self.cache.put(key, sig, plan)
+                elif self._without is drag:
+                    plans = drag[3]
+                    if len(plans) >= WITHOUT_CACHE:
+                        plans.pop(next(iter(plans)))
+                    plans[key] = (sig, plan)
+        finally:
+            with self._lock:
+                self._computing.pop(flight, None)
+            mine.done.set()
+        return plan, False
+
+    def _without_state(self, point: int) -> tuple[int, MosaicIndex, MosaicIndex,
+                                                  dict[tuple[int, int, int], Any]]:
+        """The index without ``point`` and its plans (call with the lock held)."""
         if self._without is None or self._without[0] != point \
                 or self._without[1] is not self.index:
             rest = MosaicIndex([m for m in self.index.mosaics if m.point != point])
             self._without = (point, self.index, rest, {})
-        _, _, rest, plans = self._without
-        sig = tuple(m.signature for m in rest.query(b))
-        got = plans.get((z, x, y))
-        if got is not None and got[0] == sig:
-            return got[1], True
-        plan = plan_tile(rest, self.masks, b, self.grid.resolution(z), z_choice=self.z_choice,
-                         erosion=self.erosion, tile_size=self.grid.tile_size, stats=stats)
-        if len(plans) >= WITHOUT_CACHE:
-            plans.pop(next(iter(plans)))
-        plans[(z, x, y)] = (sig, plan)
-        return plan, False
+        return self._without
 
-    def sync(self, project: Project, positions: PositionsLike | None) -> None:
+    def tile_url(self, m: PlacedMosaic) -> str:
+        """The tile URL template of mosaic ``m`` in its current build
+        (:attr:`rovermap.layers.Layer.tile_url`), made once per layer and pyramid.json (it
+        cost a sixth of a server's time under a cold pass of plans)."""
+        key = (m.layer_id, m.signature[-1])
+        url = self._urls.get(key)
+        if url is None:
+            if len(self._urls) > 4 * SERVICES_PER_PROJECT * 4096:
+                self._urls.clear()
+            url = self._urls[key] = _layer({"layer_id": m.layer_id, "info": m.info}).tile_url
+        return url
+
+    def preload(self, project: Project) -> threading.Thread | None:
+        """Start loading the masks of ``project``'s mosaics in a background thread (a
+        warm-up at server start: the server answers meanwhile, and a plan asked for before
+        its masks are in loads them itself, :meth:`MaskStore.preload`); returns the thread,
+        or None when ``$ROVERMAP_OVERLAY_PRELOAD`` is ``0``.
+
+        ``benchmarks/team.py`` (cold plans) measures a fresh server with and without it."""
+        if os.environ.get("ROVERMAP_OVERLAY_PRELOAD", "1") == "0":
+            return None
+        tiles = Path(project.tiles_dir)
+        dirs = [_layer(r).folder(tiles) for r in project.mosaics()]
+        t = threading.Thread(target=self.store.preload, args=(dirs,), daemon=True,
+                             name="rovermap-overlay-preload")
+        t.start()
+        return t
+
+    def sync(self, project: Project, positions: PositionsLike | None, *,
+             positions_key: Hashable | None = None, mosaics_version: int | None = None
+             ) -> None:
         """Bring the state in line with ``project.mosaics()`` placed at ``positions``
         (point -> (x, y), or an (n, 2) array indexed by point; default: the reported
-        traverse positions)."""
+        traverse positions).
+
+        ``positions_key``: a value that changes whenever ``positions`` do (a server's
+        correction and traverse versions); with the same key and mosaics as last time nothing
+        is compared.  ``mosaics_version``: the project's, when the caller has read it.
+        """
         with self._lock:
-            version = project.get_meta("mosaics_version", 0)
+            version = (project.get_meta("mosaics_version", 0) if mosaics_version is None
+                       else mosaics_version)
+            if positions_key is not None and self._rows is not None \
+                    and self._fast == (version, positions_key):
+                return
+            self._fast = None
             if version != self.version or self._rows is None:
                 self._rows = project.mosaics()
                 self.version = version
@@ -248,15 +376,17 @@ class Overlay:
                 positions = trav.xy if trav is not None else {}
             points = [int(r["point"]) for r in self._rows]
             key = (version, _raw_positions(positions, points))
-            if key == self._key:
-                return
-            placed = [
-                PlacedMosaic(p, str(r["layer_id"]), r["info"], int(r["draw_order"]), pos,
-                             _layer(r).folder(Path(project.tiles_dir)))
-                for p, r, pos in zip(points, self._rows, map(_position, key[1]), strict=True)
-                if pos is not None]
-            self.update(placed)
-            self._key = key
+            if key != self._key:
+                placed = [
+                    PlacedMosaic(p, str(r["layer_id"]), r["info"], int(r["draw_order"]), pos,
+                                 _layer(r).folder(Path(project.tiles_dir)))
+                    for p, r, pos in zip(points, self._rows, map(_position, key[1]),
+                                         strict=True)
+                    if pos is not None]
+                self.update(placed)
+                self._key = key
+            if positions_key is not None:
+                self._fast = (version, positions_key)
 
 
 def _layer(row: Mapping[str, Any]) -> Layer:
@@ -330,7 +460,8 @@ def overlay_service(project: Project, **settings: Any) -> Overlay:
 
 def overlay_plan(project: Project, z: int, x: int, y: int,
                  positions: PositionsLike | None = None, *, without: int | None = None,
-                 service: Overlay | None = None, **settings: Any) -> dict[str, Any]:
+                 service: Overlay | None = None, positions_key: Hashable | None = None,
+                 mosaics_version: int | None = None, **settings: Any) -> dict[str, Any]:
     """``GET /api/overlay?z=&x=&y=``: the mosaic tiles to draw in map tile ``(z, x, y)`` of the
     overlay grid, bottom first.
 
@@ -339,7 +470,8 @@ def overlay_plan(project: Project, z: int, x: int, y: int,
     ``without`` had no mosaic (:meth:`Overlay.plan`).  ``settings`` go to
     :class:`Overlay` (``grid``, ``erosion``, ``z_choice``, ``mask_factor``).  ``service``: the
     caller's own :class:`Overlay` of this project (a server's, made with its settings; then
-    ``settings`` must be empty); default :func:`overlay_service`.
+    ``settings`` must be empty); default :func:`overlay_service`.  ``positions_key`` and
+    ``mosaics_version``: :meth:`Overlay.sync`.
 
     Returns ``{z, x, y, bounds, resolution, grid, version, cached, tiles: [{point, layer, z,
     x, y, url}]}`` where ``url`` is the mosaic tile's URL in its current build
@@ -350,12 +482,12 @@ def overlay_plan(project: Project, z: int, x: int, y: int,
     if service is not None and settings:
         raise TypeError("overlay_plan: pass settings to the Overlay given as service")
     ov = service if service is not None else overlay_service(project, **settings)
-    ov.sync(project, positions)
+    ov.sync(project, positions, positions_key=positions_key, mosaics_version=mosaics_version)
     plan, cached = ov.plan(int(z), int(x), int(y), without=without)
     tiles = []
     for point, mz, mx, my in plan:
         m = ov.index.by_point[point]
-        template = _layer({"layer_id": m.layer_id, "info": m.info}).tile_url
+        template = ov.tile_url(m)
         tiles.append({"point": point, "layer": m.layer_id, "z": mz, "x": mx, "y": my,
                       "url": template.format(z=mz, x=mx, y=my)})
     return {"z": z, "x": x, "y": y, "bounds": list(ov.grid.tile_bounds(z, x, y)),

@@ -69,12 +69,12 @@ class SiteState:
         ``layers_version``, ``proposals_version``: :meth:`Project.versions`."""
         return self.project.versions()
 
-    def rotations(self) -> dict[str, float]:
+    def rotations(self, v: dict[str, int] | None = None) -> dict[str, float]:
         """Per location whose effective correction carries a heading, the rotation (degrees
         clockwise) its mosaic and DEM are drawn with (:func:`rovermap.localize.run.
         mosaic_rotations`), as JSON keys; recomputed only when the corrections or the
-        traverse change."""
-        v = self.versions()
+        traverse change (``v``: :meth:`versions`, when the caller has read them)."""
+        v = self.versions() if v is None else v
         key = (v["version"], v["traverse_version"])
         if self._rotations is None or self._rotations[0] != key:
             rot = {str(k): round(r, 4)
@@ -82,9 +82,11 @@ class SiteState:
             self._rotations = (key, rot)
         return self._rotations[1]
 
-    def path(self) -> tuple[np.ndarray, dict[int, tuple[float, float]], Any, int]:
-        """(corrected positions, anchors, traverse, version), recomputed only on change."""
-        v = self.versions()
+    def path(self, v: dict[str, int] | None = None
+             ) -> tuple[np.ndarray, dict[int, tuple[float, float]], Any, int]:
+        """(corrected positions, anchors, traverse, version), recomputed only on change
+        (``v``: :meth:`versions`, when the caller has read them)."""
+        v = self.versions() if v is None else v
         key = (v["version"], v["traverse_version"])
         with self._lock:
             if self._cache_key != key or self._cache is None:
@@ -376,9 +378,11 @@ Change = tuple[str, Versions, Any]
 """A stream item: ``("version", versions, None)`` or ``("correction", versions, event)``."""
 _COUNTERS = ("version", "traverse_version", "mosaics_version", "layers_version",
              "proposals_version")
-POLL_SECONDS = 0.1
-"""How often a server re-reads the counters when nothing woke it (another process's commit on
-SQLite; PostgreSQL also wakes it at once through LISTEN/NOTIFY)."""
+POLL_SECONDS = 0.02
+"""How often a server on SQLite re-reads the counters when nothing woke it (another process's
+commit, the CLI): one indexed read."""
+PG_POLL_SECONDS = 0.1
+"""The same on PostgreSQL, where another server's commit wakes it at once (LISTEN/NOTIFY)."""
 
 
 def _event_id(v: Versions) -> str:
@@ -419,12 +423,14 @@ def _sse(change: Change) -> str:
 
 
 async def _poller(app: Starlette) -> None:
-    """Watch the database (other workers, the CLI) and tell every listener about changes."""
+    """Watch the database (other workers, the CLI) and tell every listener about changes,
+    each change encoded once for all of them."""
     st: SiteState = app.state.site
     last = await asyncio.to_thread(st.versions)
+    poll = POLL_SECONDS if st.project.db_url is None else PG_POLL_SECONDS
     while True:
         with contextlib.suppress(asyncio.TimeoutError):
-            await asyncio.wait_for(app.state.wake.wait(), timeout=POLL_SECONDS)
+            await asyncio.wait_for(app.state.wake.wait(), timeout=poll)
         app.state.wake.clear()
         try:
             now, changes = await asyncio.to_thread(_changes, st.project, last)
@@ -432,8 +438,9 @@ async def _poller(app: Starlette) -> None:
             continue
         last = now
         for change in changes:
+            item = (change, _sse(change))
             for q in list(st.listeners):
-                q.put_nowait(change)
+                q.put_nowait(item)
 
 
 async def stream(request: Request) -> StreamingResponse:
@@ -444,7 +451,7 @@ async def stream(request: Request) -> StreamingResponse:
     the current counters.
     """
     st = _state(request)
-    q: asyncio.Queue[Change] = asyncio.Queue()
+    q: asyncio.Queue[tuple[Change, str]] = asyncio.Queue()
     st.listeners.add(q)  # before reading the state: nothing falls between replay and live
     since = _parse_event_id(request.headers.get("last-event-id")
                             or request.query_params.get("last_event_id"))
@@ -464,17 +471,24 @@ async def stream(request: Request) -> StreamingResponse:
             sent = now
             while True:
                 try:
-                    change = await asyncio.wait_for(q.get(), timeout=15)
+                    async with asyncio.timeout(15):
+                        items = [await q.get()]
                 except TimeoutError:
                     yield ": keep-alive\n\n"
                     continue
-                kind, versions, _ = change
-                if kind == "correction" and versions["version"] <= sent["version"]:
-                    continue  # already replayed
-                if kind == "version" and versions == sent:
-                    continue
-                sent = versions
-                yield _sse(change)
+                while not q.empty():  # what queued meanwhile goes out in one write
+                    items.append(q.get_nowait())
+                out = []
+                for change, text in items:
+                    kind, versions, _ = change
+                    if kind == "correction" and versions["version"] <= sent["version"]:
+                        continue  # already replayed
+                    if kind == "version" and versions == sent:
+                        continue
+                    sent = versions
+                    out.append(text)
+                if out:
+                    yield "".join(out)
         finally:
             st.listeners.discard(q)
 
@@ -535,16 +549,19 @@ def overlay(request: Request) -> JSONResponse:
     w = request.query_params.get("without")
     without = None if w in (None, "") else _int(w, "without")
     st = _state(request)
-    pos, _, _, _ = st.path()
-    rotated = {int(k) for k in st.rotations()}
+    v = st.versions()  # one read for the path, the rotations and the mosaics
+    pos, _, _, _ = st.path(v)
+    rotated = {int(k) for k in st.rotations(v)}
     # rotated mosaics (a correction with a heading) are left out of the culling, which works
     # on axis-aligned footprints: placed nowhere here, the page draws them directly
     placed: Any = pos if not rotated else {
         i: xy for i, xy in enumerate(pos.tolist()) if i not in rotated}
     from ..overlay import overlay_plan
 
-    return JSONResponse(overlay_plan(st.project, z, x, y, placed, without=without,
-                                     service=st.overlay()))
+    return JSONResponse(overlay_plan(
+        st.project, z, x, y, placed, without=without, service=st.overlay(),
+        positions_key=(v["version"], v["traverse_version"]),
+        mosaics_version=v["mosaics_version"]))
 
 
 # -- front end: src/rovermap/server/frontend.py (the built bundle, from the package) --------
@@ -588,6 +605,7 @@ def create_app(settings: Settings) -> Any:
     @contextlib.asynccontextmanager
     async def lifespan(app: Starlette) -> AsyncIterator[None]:
         task = asyncio.create_task(_poller(app))
+        app.state.site.overlay().preload(project)  # masks in the background (overlay/plan.py)
         stop = threading.Event()
         if project.db_url is not None:  # other servers' commits wake the poller at once
             from ..db.postgres import listen

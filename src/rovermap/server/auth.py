@@ -155,6 +155,22 @@ class Guard:
             self._cache[secret] = (now, acct)
         return acct
 
+    async def lookup_async(self, secret: str) -> Account | None:
+        """:meth:`lookup` without blocking the event loop: a cache miss reads the database
+        in a worker thread."""
+        with self._lock:
+            hit = self._cache.get(secret)
+        if hit is not None and time.monotonic() - hit[0] < CACHE_SECONDS:
+            return hit[1]
+        return await asyncio.to_thread(self.lookup, secret)
+
+    async def accounts_enabled_async(self) -> bool:
+        """:meth:`accounts_enabled` without blocking the event loop."""
+        at, value = self._accounts
+        if time.monotonic() - at <= CACHE_SECONDS:
+            return value
+        return await asyncio.to_thread(self.accounts_enabled)
+
     def forget(self, secret: str) -> None:
         with self._lock:
             self._cache.pop(secret, None)
@@ -178,9 +194,9 @@ class Guard:
                 await _reply(send, 403, problem)
                 return
         path: str = scope.get("path", "/")
-        if self.accounts_enabled():
+        if await self.accounts_enabled_async():
             secret = bearer if bearer is not None else _cookie(headers.get("cookie", ""))
-            acct = self.lookup(secret) if secret else None
+            acct = await self.lookup_async(secret) if secret else None
             if acct is None and not PUBLIC.match(path):
                 await _reply(send, 401, "log in first (POST /api/login, or an API token as "
                              "Authorization: Bearer)" if not secret else

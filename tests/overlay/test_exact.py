@@ -1,0 +1,249 @@
+"""The optimised plans equal a straightforward reference implementation (paper, III.C).
+
+The reference culls every candidate on whole map-tile arrays: the tile's mask sampled into
+the map tile (``window``), ``N = M & ~C``, drawn iff ``scipy.ndimage.binary_erosion(N, k x k,
+border_value=1)`` is non-empty (pixels past the map tile's edges count as set), ``C |= S``;
+masks read with ``np.load`` and unpacked whole.  ``plan_tile`` must give the very same plans
+through both its paths (packed masks of a ``MaskStore``-like source, unpacked masks of any
+other source) on generated mosaics at every scale, erosion and alignment, awkward float
+offsets included.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy import ndimage
+
+from rovermap.overlay.cache import MaskStore, MosaicMasks, build_masks, read_npz
+from rovermap.overlay.cull import (
+    CoverageCuller,
+    Placement,
+    placement_for,
+    sample_indices,
+    unit_cells,
+    window,
+)
+from rovermap.overlay.index import (
+    Bounds,
+    MapGrid,
+    MosaicIndex,
+    PlacedMosaic,
+    candidate_tiles,
+    level_tiles,
+)
+from rovermap.overlay.plan import plan_tile
+
+from .conftest import rgba, write_pyramid
+
+N = 16  # tile size of the generated mosaics (a multiple of 8: packed rows are whole bytes)
+Masks = dict[tuple[int, int, int], tuple[np.ndarray, np.ndarray]]
+
+
+def reference_plan(index: MosaicIndex, tile: Any, b: Bounds, res: float, erosion: int,
+                   size: int) -> list[tuple[int, int, int, int]]:
+    """Section III.C's culling, top-most first, on whole map-tile arrays."""
+    cov = np.zeros((size, size), bool)
+    out = []
+    for m, mz, mx, my in reversed(list(candidate_tiles(index, b, res))):
+        if cov.all():
+            break
+        t = tile(m, mz, mx, my)
+        if t is None:
+            continue
+        w = window(placement_for(m.tile_bounds(mz, mx, my), b, res), t[0].shape[0],
+                   (size, size))
+        if w.empty:
+            continue
+        may = np.zeros((size, size), bool)
+        sure = np.zeros((size, size), bool)
+        may[w.slices] = t[0][w.rows][:, w.cols]
+        sure[w.slices] = t[1][w.rows][:, w.cols]
+        new = may & ~cov
+        if erosion > 1:
+            new = ndimage.binary_erosion(new, np.ones((erosion, erosion), bool), border_value=1)
+        if new.any():
+            out.append((m.point, mz, mx, my))
+            cov |= sure
+    return out[::-1]
+
+
+class MemoryMasks:
+    """Masks held in memory: ``tile`` (unpacked, any mask source) and ``for_mosaic`` (packed
+    :class:`MosaicMasks`, as :class:`MaskStore` gives them)."""
+
+    def __init__(self, masks: dict[int, Masks], packed: bool) -> None:
+        self.masks = masks
+        if packed:
+            self.for_mosaic = self._for_mosaic
+
+    def tile(self, m: PlacedMosaic, z: int, x: int, y: int
+             ) -> tuple[np.ndarray, np.ndarray] | None:
+        return self.masks[m.point].get((z, x, y))
+
+    def _for_mosaic(self, m: PlacedMosaic) -> MosaicMasks:
+        tiles = self.masks[m.point]
+        rows = {k: i for i, k in enumerate(tiles)}
+        may = np.array([np.packbits(a.ravel()) for a, _ in tiles.values()]).reshape(-1, N * N // 8)
+        sure: list[np.ndarray] = []
+        sure_row: list[int] = []
+        for a, s in tiles.values():
+            sure_row.append(-1 if np.array_equal(a, s) else len(sure))
+            if sure_row[-1] >= 0:
+                sure.append(np.packbits(s.ravel()))
+        return MosaicMasks(Path("memory"), 1, N, rows, may,
+                           np.array(sure, np.uint8).reshape(-1, N * N // 8), sure_row, 0)
+
+
+def scene(seed: int) -> tuple[MosaicIndex, dict[int, Masks]]:
+    """Random mosaics (3 levels of N-pixel tiles) at random, grid-aligned or half-pixel
+    positions, with blobs, holes, semi-transparent rims and empty tiles."""
+    rng = np.random.default_rng(seed)
+    mosaics, masks = [], {}
+    for p in range(int(rng.integers(2, 25))):
+        w, h = (int(v) for v in rng.integers(N, 4 * N + 1, 2))
+        res = 0.5
+        info = {"tile_size": N, "width": w, "height": h, "max_zoom": 2, "resolution": res,
+                "extent": [-w * res / 2, -h * res / 2, w * res / 2, h * res / 2],
+                "path": "{z}/{x}/{y}.png"}
+        kind = rng.integers(4)
+        pos = rng.uniform(-12, 12, 2)
+        if kind == 1:      # on the map grid's pixels at the finest level
+            pos = np.round(pos / res) * res + np.array([w % 2, h % 2]) * res / 2
+        elif kind == 2:    # half a map pixel off, up to float noise
+            pos = np.round(pos / res) * res + res / 4 + rng.choice([-1e-12, 0, 1e-12], 2)
+        tiles: Masks = {}
+        yy, xx = np.mgrid[0:h, 0:w]
+        blob = (((xx - w / 2) / (w / 2)) ** 2 + ((yy - h / 2) / (h / 2)) ** 2
+                < rng.uniform(0.5, 1.3))
+        blob &= rng.random((h, w)) > rng.uniform(0, 0.15)
+        for z in range(3):
+            k = 2 ** (2 - z)
+            lv = blob[::k, ::k]
+            nx, ny = level_tiles(info, z)
+            for ty in range(ny):
+                for tx in range(nx):
+                    a = np.zeros((N, N), bool)
+                    part = lv[ty * N:(ty + 1) * N, tx * N:(tx + 1) * N]
+                    a[:part.shape[0], :part.shape[1]] = part
+                    if not a.any() or rng.random() < 0.05:
+                        continue
+                    s = a.copy()
+                    if rng.random() < 0.5:   # a semi-transparent rim: may but not sure
+                        s &= ndimage.binary_erosion(a, border_value=1)
+                    tiles[(z, tx, ty)] = (a, s)
+        masks[p] = tiles
+        order = int(rng.integers(0, 50))
+        mosaics.append(PlacedMosaic(p, f"m{p}", info, order, (float(pos[0]), float(pos[1]))))
+    return MosaicIndex(mosaics), masks
+
+
+@settings(max_examples=12, deadline=None)
+@given(st.integers(0, 2**31 - 1))
+def test_plans_equal_the_reference(seed: int) -> None:
+    index, masks = scene(seed)
+    rng = np.random.default_rng(seed + 1)
+    ref_src = MemoryMasks(masks, packed=False)
+    # map pixels of 1/8 .. 4 times the finest mosaic pixel (0.5 m), and an odd scale
+    for res0 in (0.5 * 2.0**14, 0.75 * 2.0**14):
+        grid = MapGrid(origin=(-40.0, 40.0), res0=res0, tile_size=N * 2)
+        for z in range(11, 17):
+            res = grid.resolution(z)
+            for _ in range(2):
+                x, y = grid.tile_at(z, *rng.uniform(-12, 12, 2))
+                b = grid.tile_bounds(z, x, y)
+                for erosion in (1, 2, 3, 4):
+                    want = reference_plan(index, ref_src.tile, b, res, erosion, N * 2)
+                    for packed in (True, False):
+                        got = plan_tile(index, MemoryMasks(masks, packed), b, res,
+                                        erosion=erosion, tile_size=N * 2)
+                        assert got == want, (z, x, y, erosion, packed)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.integers(1, 300), st.integers(-400, 400), st.sampled_from([0.5, 0.25, 0.75, 0.0]),
+       st.integers(-3, 3), st.sampled_from([1, 2]), st.integers(-4, 4), st.integers(1, 300))
+def test_unit_cells_equal_sample_indices(n: int, whole: int, frac: float, ulps: int,
+                                         scale: int, sulps: int, length: int) -> None:
+    offset = float(whole) + frac
+    for _ in range(abs(ulps)):
+        offset = math.nextafter(offset, math.copysign(math.inf, ulps))
+    size = n / scale
+    for _ in range(abs(sulps)):
+        size = math.nextafter(size, math.copysign(math.inf, sulps))
+    got = unit_cells(n, offset, size, length)
+    j0, u = sample_indices(n, offset, size, length)
+    if got is None:
+        return
+    assert got[0] == j0 and got[1] - got[0] == u.size
+    assert np.arange(n)[got[2]].tolist() == u.tolist()
+
+
+def test_hidden_only_when_nothing_can_show() -> None:
+    c = CoverageCuller((8, 8), erosion=1)
+    assert c.hidden(Placement(9.0, 0.0, 4.0))               # outside the map tile
+    assert not c.hidden(Placement(0.0, 0.0, 4.0))
+    c.feed(np.ones((4, 4), bool), Placement(0.0, 0.0, 4.0))
+    assert c.hidden(Placement(0.0, 0.0, 4.0)) and c.hidden(Placement(1.0, 1.0, 2.0))
+    assert not c.hidden(Placement(0.0, 0.0, 5.0))
+
+
+def test_read_npz_equals_np_load(tmp_path: Path) -> None:
+    rng = np.random.default_rng(5)
+    d = tmp_path / "m"
+    write_pyramid(d, {(0, 0, 0): rgba(rng.random((16, 16)) < 0.6)}, width=16, height=16,
+                  max_zoom=0, resolution=1.0)
+    arrays: dict[str, Any] = {
+        "a": rng.random((3, 4)), "b": np.arange(7, dtype=np.int32), "s": np.array("txt"),
+        "e": np.zeros((0, 3), np.uint8), "f": np.asfortranarray(np.eye(3)),
+        "c": np.int32(4), "t": np.array([True, False])}
+    np.savez_compressed(tmp_path / "c.npz", **arrays)
+    np.savez(tmp_path / "u.npz", **arrays)                  # stored, not deflated
+    for p in (build_masks(d), tmp_path / "c.npz", tmp_path / "u.npz"):
+        got = read_npz(p)
+        with np.load(p) as f:
+            assert sorted(got) == sorted(f.files)
+            for k in f.files:
+                assert got[k].dtype == f[k].dtype and np.array_equal(got[k], f[k]), (p, k)
+
+
+def test_mask_store_plans_equal_the_reference_on_files(tmp_path: Path) -> None:
+    index, masks = scene(11)
+    placed = []
+    for m in index.mosaics:
+        d = tmp_path / f"m{m.point}"
+        tiles = {k: np.where(s[..., None], rgba(a), rgba(a) // 2) for k, (a, s) in
+                 masks[m.point].items()}
+        write_pyramid(d, tiles, width=int(m.info["width"]), height=int(m.info["height"]),
+                      max_zoom=2, resolution=0.5, extent=list(m.info["extent"]))
+        build_masks(d)
+        placed.append(PlacedMosaic(m.point, m.layer_id, m.info, m.draw_order, m.position, d))
+    index = MosaicIndex(placed)
+    store = MaskStore()
+
+    def from_file(m: PlacedMosaic, z: int, x: int, y: int
+                  ) -> tuple[np.ndarray, np.ndarray] | None:
+        assert m.pyramid_dir is not None
+        with np.load(m.pyramid_dir / "masks.npz") as f:
+            hit = np.flatnonzero((f["tiles"] == (z, x, y)).all(axis=1))
+            if hit.size == 0 or not f["nonempty"][hit[0]]:
+                return None
+            i = int(f["nonempty"][: hit[0]].sum())
+            may = np.unpackbits(f["may"][i], count=N * N).reshape(N, N).astype(bool)
+            j = int(f["sure_row"][i])
+            sure = may if j < 0 else np.unpackbits(f["sure"][j], count=N * N).reshape(
+                N, N).astype(bool)
+            return may, sure
+
+    grid = MapGrid(origin=(-40.0, 40.0), res0=0.5 * 2.0**14, tile_size=N * 2)
+    for z in (12, 13, 14, 15):
+        for x in range(*grid.tile_range(z, (-20, -20, 20, 20))[:2]):
+            for y in range(*grid.tile_range(z, (-20, -20, 20, 20))[2:]):
+                b = grid.tile_bounds(z, x, y)
+                want = reference_plan(index, from_file, b, grid.resolution(z), 3, N * 2)
+                assert plan_tile(index, store, b, grid.resolution(z), tile_size=N * 2) == want
