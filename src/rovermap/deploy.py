@@ -6,8 +6,9 @@ several processes sharing a PostgreSQL database: ``upstream`` lists them all).  
 header is passed on with its port (``$http_host``) so the app's Host allow-list and same-origin
 write check see what the browser used, and ``X-Forwarded-Proto`` so session cookies are
 ``Secure`` behind https (``rovermap serve`` believes it from 127.0.0.1 by default; an nginx
-on another host must be named with ``serve --forwarded-allow-ips``).  When the project has accounts, every tile request is first checked
-by the app (``auth_request`` to ``/api/auth``): tiles are not public either.
+on another host must be named with ``serve --forwarded-allow-ips``).  When the project has
+accounts, every tile request is first checked by the app (``auth_request`` to ``/api/auth``):
+tiles are not public either.
 """
 
 from __future__ import annotations
