@@ -38,7 +38,9 @@ def test_locations_reference_and_layers_panel(spirit_page: MapPage) -> None:
     rows = mp.page.eval_on_selector_all("#layers li", "ls => ls.map(l => l.dataset.layer || "
                                         "l.className)")
     assert rows[0] == "rm-layer-hint"  # no basemap: says how to add one
-    assert {"graticule", "traverse", "locations", "reference", "places"} <= set(rows)
+    assert {"graticule", "traverse", "locations", "reference"} <= set(rows)
+    # nothing to show, not listed: the imported table has no places, and no mosaics are added
+    assert "places" not in rows and "mosaics" not in rows
     # at 5 % the diamonds are thinned to one per 16 px, yet some are drawn
     mid = mp.js("rm.traverse.position(rm.traverse.data.diamonds[4000])")
     mp.set_view(mid, 5)
