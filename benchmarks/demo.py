@@ -54,6 +54,10 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+# the previous fill_gaps, kept once: the property test checks the new one equals it bit for bit
+from tests.properties.test_fill_gaps_reference import fill_gaps_reference
+
 TARGET_S = 600.0
 PHASES = ("basemap", "preview", "dem", "pyramid", "traverse", "navcam")
 
@@ -67,34 +71,6 @@ def children_cpu() -> float:
     """CPU seconds of this process's finished children (and theirs)."""
     ch = resource.getrusage(resource.RUSAGE_CHILDREN)
     return ch.ru_utime + ch.ru_stime
-
-
-def fill_gaps_reference(img: npt.NDArray[np.uint8], levels: int = 4) -> npt.NDArray[np.uint8]:
-    """The previous ``rovermap.dem.fill_gaps``: every level's block means from the full
-    image, finest first, each filling the pixels still empty."""
-    a = np.asarray(img, dtype=np.uint8)
-    h, w, nb = a.shape
-    out = a.copy()
-    valid = a[..., -1] > 0
-    filled = valid.copy()
-    colour = a[..., :-1].astype(np.float32) * valid[..., None]
-    for k in range(1, levels + 1):
-        f = 1 << k
-        hh, ww = -(-h // f), -(-w // f)
-        ph, pw = hh * f - h, ww * f - w
-        cnt = np.pad(valid, ((0, ph), (0, pw))).reshape(hh, f, ww, f).sum(axis=(1, 3))
-        sums = np.pad(colour, ((0, ph), (0, pw), (0, 0))).reshape(hh, f, ww, f, nb - 1
-                                                                   ).sum(axis=(1, 3))
-        has = cnt > 0
-        mean = np.zeros((hh, ww, nb), np.uint8)
-        mean[..., :-1] = np.round(sums / np.maximum(cnt, 1)[..., None]).clip(0, 255)
-        mean[..., -1] = 255 * has
-        todo = ~filled & np.repeat(np.repeat(has, f, 0), f, 1)[:h, :w]
-        if todo.any():
-            rr, cc = np.nonzero(todo)
-            out[rr, cc] = mean[rr // f, cc // f]
-            filled |= todo
-    return out
 
 
 def _fine_reference(self: Any, x: npt.NDArray[np.float64], y: npt.NDArray[np.float64]

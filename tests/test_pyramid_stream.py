@@ -169,8 +169,8 @@ def test_openjpeg_strips_are_gdals_pixels(tmp_path: Path, dtype: str) -> None:
         assert open_strips(tiled, ds) is None  # GDAL decodes codestream tiles in parallel
     with rasterio.open(untiled) as ds:
         r = open_strips(untiled, ds)
-        if r is None:
-            pytest.skip("no libopenjp2 reachable through ctypes")
+        # rasterio's wheel ships libopenjp2 (and GDAL has it loaded): it must be found
+        assert r is not None, "no libopenjp2 reachable through ctypes"
         with r:
             for r0, n, c0, nc in [(0, 256, 0, W), (256, 300, 0, W), (500, 100, 0, W),
                                   (10, 50, 123, 200), (0, H, 0, W)]:

@@ -28,7 +28,7 @@ from starlette.routing import Route
 from .. import elevation as elev
 from .. import profile as prof
 from ..errors import InputError, NotFoundError
-from .tilejson import Grid, base_url, find_grid, grids, tilejson
+from .tilejson import Grid, base_url, find_grid, tilejson
 
 if TYPE_CHECKING:
     from ..project import Project
@@ -93,11 +93,12 @@ def elevation_url(layer_id: str) -> str:
     return f"/api/layers/{layer_id}/elevation/{{z}}/{{x}}/{{y}}.png"
 
 
-def elevation_grids(request: Request) -> list[Grid]:
+def elevation_grids(request: Request, layers: list[Grid]) -> list[Grid]:
     """The elevation tiles of every DEM layer with kept heights, as layers of their own
-    (id ``<layer>-heights``; the DEM's own pyramid grid, Terrarium PNG), top first."""
+    (id ``<layer>-heights``; the DEM's own pyramid grid, Terrarium PNG), top first.
+    ``layers``: the project's :func:`~.tilejson.grids`, already computed by the caller."""
     out = []
-    by_id = {g.layer_id: g for g in grids(request)}
+    by_id = {g.layer_id: g for g in layers}
     for lay in _dem_layers(request.app.state.site.project):
         g = by_id.get(str(lay["id"]))
         if g is not None:

@@ -170,7 +170,8 @@ def wmts_capabilities(request: Request) -> Response:
                 'basemap)</ows:ExceptionText></ows:Exception></ows:ExceptionReport>')
         return Response(body, status_code=404, media_type="application/xml")
     name = str(project.get_meta("site_name", project.root.name))
-    xml = capabilities(grids(request) + elevation_grids(request), frame, base_url(request), name)
+    layers = grids(request)
+    xml = capabilities(layers + elevation_grids(request, layers), frame, base_url(request), name)
     return Response(xml, media_type="application/xml", headers={"Cache-Control": "no-cache"})
 
 
