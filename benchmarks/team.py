@@ -4,10 +4,12 @@ For each backend (SQLite, then PostgreSQL in the same run): two `rovermap serve`
 one project; E editors (each logged in, its own session) each send one correction a second,
 based on the newest version it knows (a 409 is retried at once with the version the server
 names, as a person would after the refresh); V viewers hold `/api/stream` open, half on each
-server.  Printed: corrections acknowledged, conflicts, acknowledged ones missing from the log
-(must be 0), correction latency p50/p99 (target p99 < 100 ms), SSE delivery latency p50/p99
-from the start of the acknowledged request to each viewer's receipt (target p99 < 250 ms),
-and the two backends' ratio.
+server.  The editors run in this process (httpx), the viewers in two others (raw sockets), so
+that one side's event loop does not delay the other's clocks; each process's own event-loop
+lag is printed beside the latencies (what the client adds to them).  Printed: corrections
+acknowledged, conflicts, acknowledged ones missing from the log (must be 0), correction latency
+p50/p99 (target p99 < 100 ms), SSE delivery latency p50/p99 from the start of the acknowledged
+request to each viewer's receipt (target p99 < 250 ms), and the two backends' ratio.
 
     .venv/bin/python benchmarks/team.py [--editors 50] [--viewers 200] [--duration 30]
                                         [--quick] [--pg URL]
@@ -41,8 +43,10 @@ import argparse
 import asyncio
 import contextlib
 import importlib.util
+import multiprocessing
 import os
 import random
+import re
 import subprocess
 import sys
 import tempfile
@@ -120,41 +124,107 @@ def pct(a: list[float], q: float) -> float:
     return float(np.percentile(np.array(a) * 1000, q)) if a else float("nan")
 
 
+CORRECTION = re.compile(rb"id: (\d+)\.[^\n]*\nevent: correction\n")
+"""A correction message in the stream ("id: <version>.<...>\nevent: correction\ndata: ...")."""
+
+
+async def loop_lag(out: list[float], stop: asyncio.Event, every: float = 0.005) -> None:
+    """Record how late this process's event loop wakes from ``every``-second sleeps: the
+    delay this client itself adds to whatever it measures."""
+    while not stop.is_set():
+        t = time.perf_counter()
+        await asyncio.sleep(every)
+        out.append(time.perf_counter() - t - every)
+
+
+async def _watch(base: str, cookie: str, received: list[tuple[int, float]],
+                 ready: asyncio.Event) -> None:
+    """One viewer: ``GET /api/stream`` over a raw socket (a browser's EventSource is native
+    code; httpx would make this process the bottleneck), each correction's receipt time."""
+    host, port = base.removeprefix("http://").split(":")
+    reader, writer = await asyncio.open_connection(host, int(port))
+    writer.write(f"GET /api/stream HTTP/1.1\r\nHost: {host}:{port}\r\nCookie: {cookie}\r\n"
+                 "Accept: text/event-stream\r\n\r\n".encode())
+    head = await reader.readuntil(b"\r\n\r\n")
+    if b" 200 " not in head.split(b"\r\n", 1)[0]:
+        raise RuntimeError(f"stream refused: {head[:80]!r}")
+    ready.set()
+    buf = b""
+    try:
+        while chunk := await reader.read(65536):
+            now = time.perf_counter()
+            buf += chunk
+            cut = buf.rfind(b"\n\n")  # a message never spans two chunks: one write each
+            if cut >= 0:
+                received.extend((int(m[1]), now) for m in CORRECTION.finditer(buf, 0, cut + 2))
+                buf = buf[cut + 2:]
+    finally:
+        writer.close()
+
+
+async def _viewers(jobs: list[tuple[str, str]], conn: Any) -> None:
+    received: list[list[tuple[int, float]]] = [[] for _ in jobs]
+    ready = [asyncio.Event() for _ in jobs]
+    tasks = [asyncio.create_task(_watch(b, c, received[i], ready[i]))
+             for i, (b, c) in enumerate(jobs)]
+    await asyncio.wait_for(asyncio.gather(*(e.wait() for e in ready)), 120)
+    lag: list[float] = []
+    stop = asyncio.Event()
+    lagger = asyncio.create_task(loop_lag(lag, stop))
+    cpu0 = time.process_time()
+    conn.send("ready")
+    loop = asyncio.get_running_loop()
+    acked: set[int] = await loop.run_in_executor(None, conn.recv)  # the editors are done
+    cpu = time.process_time() - cpu0
+    stop.set()
+    until = time.perf_counter() + 15  # the last events reach the viewers (a loaded machine)
+    while time.perf_counter() < until and any(
+            sum(1 for i, _ in r if i in acked) < len(acked) for r in received):
+        await asyncio.sleep(0.2)
+    for t in tasks:
+        t.cancel()
+    await asyncio.gather(*tasks, lagger, return_exceptions=True)
+    conn.send(([x for r in received for x in r], lag, cpu))
+
+
+def viewer_process(jobs: list[tuple[str, str]], conn: Any) -> None:
+    """A process holding the streams ``jobs`` ((server, session cookie) each) open."""
+    uvloop.run(_viewers(jobs, conn))
+
+
 async def run(urls: list[str], editors: int, viewers: int, duration: float) -> dict[str, object]:
+    """Editors in this process (httpx, one client each); viewers in two other processes
+    (:func:`viewer_process`), so that neither side's event loop delays the other's clocks.
+    Times are ``time.perf_counter()``, CLOCK_MONOTONIC on Linux: one clock for all processes."""
     sent: dict[int, float] = {}       # event id -> start of the request that made it
     acked: dict[int, tuple[int, float, float]] = {}  # event id -> (point, x, y)
     lat: list[float] = []
     conflicts = 0
-    received: list[tuple[int, float]] = []  # (event id, when a viewer got it)
     start = asyncio.Event()
     stop = asyncio.Event()
-    limits = httpx.Limits(max_connections=viewers + editors + 10)
+    limits = httpx.Limits(max_connections=editors + 10)
 
     async def login(c: httpx.AsyncClient, name: str) -> None:
         r = await c.post("/api/login", json={"name": name, "password": PASSWORD})
         r.raise_for_status()
 
-    sessions: dict[str, httpx.Cookies] = {}
+    cookies: dict[str, str] = {}
     for base in urls:  # one viewer session per server, shared by its viewers' streams
         async with httpx.AsyncClient(base_url=base, headers={"Origin": base}, timeout=60) as c:
             await login(c, "viewer")
-            sessions[base] = c.cookies
-
-    async def viewer(i: int, ready: asyncio.Event) -> None:
-        base = urls[i % len(urls)]
-        async with httpx.AsyncClient(base_url=base, headers={"Origin": base}, timeout=None,
-                                     limits=limits, cookies=sessions[base]) as c, \
-                c.stream("GET", "/api/stream") as r:
-            ready.set()
-            buf = b""
-            # parsed as cheaply as possible (one client process plays 200 browsers): a
-            # correction message is "id: <version>.<...>\nevent: correction\ndata: {...}"
-            async for chunk in r.aiter_raw():
-                now = time.perf_counter()
-                *msgs, buf = (buf + chunk).split(b"\n\n")
-                for m in msgs:
-                    if m.startswith(b"id: ") and b"\nevent: correction\n" in m:
-                        received.append((int(m[4:m.index(b".")]), now))
+            cookies[base] = "; ".join(f"{k}={v}" for k, v in c.cookies.items())
+    ctx = multiprocessing.get_context("spawn")
+    jobs = [(urls[i % len(urls)], cookies[urls[i % len(urls)]]) for i in range(viewers)]
+    procs, pipes = [], []
+    for part in (jobs[0::2], jobs[1::2]):
+        mine, theirs = ctx.Pipe()
+        procs.append(ctx.Process(target=viewer_process, args=(part, theirs), daemon=True))
+        procs[-1].start()
+        pipes.append(mine)
+    loop = asyncio.get_running_loop()
+    for pipe in pipes:
+        if await loop.run_in_executor(None, pipe.recv) != "ready":
+            raise RuntimeError("a viewer process failed")
 
     async def editor(k: int, ready: asyncio.Event) -> None:
         nonlocal conflicts
@@ -188,25 +258,28 @@ async def run(urls: list[str], editors: int, viewers: int, duration: float) -> d
                     break
                 await asyncio.sleep(max(0.0, t_next - time.perf_counter()))
 
-    ready = [asyncio.Event() for _ in range(viewers)]
-    vtasks = [asyncio.create_task(viewer(i, ready[i])) for i in range(viewers)]
-    await asyncio.wait_for(asyncio.gather(*(e.wait() for e in ready)), 120)
     eready = [asyncio.Event() for _ in range(editors)]
     etasks = [asyncio.create_task(editor(k, eready[k])) for k in range(editors)]
     await asyncio.wait_for(asyncio.gather(*(e.wait() for e in eready)), 300)
+    lag: list[float] = []
+    lagger = asyncio.create_task(loop_lag(lag, stop))
     start.set()
     cpu0, own0 = cpu_seconds(SERVER_PIDS), time.process_time()
     await asyncio.sleep(duration)
     stop.set()
     cpu1, own1 = cpu_seconds(SERVER_PIDS), time.process_time()
-    await asyncio.gather(*etasks)
-    until = time.perf_counter() + 15  # the last events reach the viewers (a loaded machine)
-    while time.perf_counter() < until and \
-            sum(1 for i, _ in received if i in sent) < len(sent) * viewers:
-        await asyncio.sleep(0.2)
-    for t in vtasks:
-        t.cancel()
-    await asyncio.gather(*vtasks, return_exceptions=True)
+    await asyncio.gather(*etasks, lagger)
+    received: list[tuple[int, float]] = []
+    viewer_lag: list[float] = []
+    viewer_cpu = 0.0
+    for pipe in pipes:
+        pipe.send(set(sent))
+    for pipe, proc in zip(pipes, procs, strict=True):
+        got, vlag, vcpu = await loop.run_in_executor(None, pipe.recv)
+        received += got
+        viewer_lag += vlag
+        viewer_cpu += vcpu
+        proc.join(30)
     deliveries = [t - sent[i] for i, t in received if i in sent]
     per_event = {i: 0 for i in sent}
     for i, _ in received:
@@ -216,7 +289,8 @@ async def run(urls: list[str], editors: int, viewers: int, duration: float) -> d
     if dup:
         print(f"  {dup} events delivered more than once to some viewer", flush=True)
     return {"acked": acked, "lat": lat, "conflicts": conflicts, "deliveries": deliveries,
-            "server_cpu": cpu1 - cpu0, "client_cpu": own1 - own0, "duration": duration}
+            "server_cpu": cpu1 - cpu0, "client_cpu": own1 - own0, "duration": duration,
+            "viewer_cpu": viewer_cpu, "editor_lag": lag, "viewer_lag": viewer_lag}
 
 
 def one_backend(label: str, db: str | None, args: argparse.Namespace) -> dict[str, float]:
@@ -256,9 +330,14 @@ def one_backend(label: str, db: str | None, args: argparse.Namespace) -> dict[st
     dur, scpu, ccpu = (float(res[k]) for k in  # type: ignore[arg-type]
                        ("duration", "server_cpu", "client_cpu"))
     per = scpu / max(len(acked), 1) * 1000
+    vcpu = float(res["viewer_cpu"])  # type: ignore[arg-type]
+    elag: list[float] = res["editor_lag"]  # type: ignore[assignment]
+    vlag: list[float] = res["viewer_lag"]  # type: ignore[assignment]
     print(f"{'':<10} CPU: servers {scpu / dur:.0%} of a core ({per:.1f}"
-          f" ms per acknowledged correction, its SSE fan-out included), this client "
-          f"{ccpu / dur:.0%}; load {os.getloadavg()[0]:.1f}", flush=True)
+          f" ms per acknowledged correction, its SSE fan-out included), editors' client "
+          f"{ccpu / dur:.0%}, viewers' 2 clients {vcpu / dur:.0%}; client event-loop lag p99: "
+          f"editors {pct(elag, 99):.1f} ms, viewers {pct(vlag, 99):.1f} ms; load "
+          f"{os.getloadavg()[0]:.1f}", flush=True)
     return out
 
 

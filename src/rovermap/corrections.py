@@ -163,6 +163,9 @@ class _Cache:
     def __init__(self) -> None:
         self.lock = threading.Lock()
         self.state = State()
+        self.tagged = State()
+        """The same log replayed with each move's ``to`` replaced by ``(event id, heading)``
+        (:func:`_tag`): its anchors name the event each location's anchor comes from."""
         self.stamp: tuple[Any, ...] = (0,)
 
 
@@ -182,6 +185,20 @@ def _stamp(ev: Correction) -> tuple[Any, ...]:
     return (ev.id, ev.ts, ev.user, ev.kind, ev.point)
 
 
+NO_HEADING = math.inf
+"""The heading slot of a tagged move that carries none (:func:`_tag`)."""
+
+
+def _tag(ev: Correction) -> Correction:
+    """``ev`` with a move's ``to`` replaced by ``(id, heading_deg or NO_HEADING)``: replaying
+    tagged events gives, per anchored location, the move its anchor comes from."""
+    if ev.kind != "move":
+        return ev
+    h = NO_HEADING if ev.heading_deg is None else float(ev.heading_deg)
+    return Correction(ev.id, ev.ts, ev.user, ev.kind, ev.point, ev.from_xy, (float(ev.id), h),
+                      ev.target)
+
+
 def _advance(db: Any, cache: _Cache) -> State:
     """``cache.state`` brought up to what ``db`` sees (call with ``cache.lock`` held).
 
@@ -189,13 +206,13 @@ def _advance(db: Any, cache: _Cache) -> State:
     unchanged; then only newer events are read.  A new restore, or a database that is not the
     one cached, replays the whole log.
     """
-    st = cache.state
+    st, tagged = cache.state, cache.tagged
     # one read: the cached state's last event (to check it) and every newer one
     new = [_row(r) for r in db.execute("SELECT * FROM events WHERE id >= ? ORDER BY id",
                                        (st.version,))]
     if st.version:
         if not new or _stamp(new[0]) != cache.stamp:
-            st = State()
+            st, tagged = State(), State()
             new = [_row(r) for r in db.execute("SELECT * FROM events ORDER BY id")]
         else:
             new = new[1:]
@@ -203,14 +220,16 @@ def _advance(db: Any, cache: _Cache) -> State:
         old = [_row(r) for r in db.execute("SELECT * FROM events WHERE id <= ? ORDER BY id",
                                            (st.version,))] if st.version else []
         st = replay(old + new)
+        tagged = replay([_tag(ev) for ev in old + new])
     else:
         for ev in new:
             _step(st, ev)
+            _step(tagged, _tag(ev))
     if new:
         cache.stamp = _stamp(new[-1])
     elif not st.version:
         cache.stamp = (0,)
-    cache.state = st
+    cache.state, cache.tagged = st, tagged
     return st
 
 
@@ -241,6 +260,17 @@ def state(project: Project) -> State:
     c = _cache(project)
     with c.lock:
         return _advance(project.db, c).copy()
+
+
+def effective_moves(project: Project) -> dict[int, tuple[int, float | None]]:
+    """Per anchored location, the move its anchor comes from: ``(event id, heading_deg)``
+    (``None`` when that move set no heading), after undo, redo and restore; from the cached
+    state, like :func:`state`."""
+    c = _cache(project)
+    with c.lock:
+        _advance(project.db, c)
+        return {p: (int(eid), None if h == NO_HEADING else h)
+                for p, (eid, h) in c.tagged.anchors.items()}
 
 
 def _check_xy(x: Any, y: Any) -> tuple[float, float]:

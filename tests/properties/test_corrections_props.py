@@ -12,7 +12,8 @@ Checked for every edit: a move or reset of P is accepted exactly when no accepte
 its base version changed P (and P has an anchor, for a reset); an undo, redo or restore
 exactly when based on the current version (and there is something to undo/redo).  At the
 end, each server's state and a full replay of the log equal the model's: the accepted edits
-applied in order.
+applied in order; and the move each anchor comes from (:func:`corrections.effective_moves`,
+the mosaics' rotations) is the one that put it there.
 """
 
 from __future__ import annotations
@@ -112,7 +113,8 @@ def _run(ops: list[Op], backend: str) -> None:
                     project, kind, user=f"c{c}", base_version=base,
                     point=point if kind in ("move", "reset") else None,
                     to=to if kind == "move" else None,
-                    target=target if kind == "restore" else None)
+                    target=target if kind == "restore" else None,
+                    heading_deg=None if n % 3 == 0 or kind != "move" else float(n % 360))
             except ConflictError as exc:
                 assert not ok, f"{kind} {point}: refused, its location unchanged since {base}"
                 assert exc.current_version == model.version
@@ -133,6 +135,14 @@ def _run(ops: list[Op], backend: str) -> None:
             assert corrections.state(p).anchors == model.now
             assert corrections.replay(corrections.events(p)).anchors == model.now
             assert corrections.state(p).version == model.version
+            # each anchor names the move it comes from, with that move's heading (every move
+            # has its own position, so the model's anchor identifies the event)
+            log = {e.id: e for e in corrections.events(p)}
+            moves = corrections.effective_moves(p)
+            assert set(moves) == set(model.now)
+            for point, (eid, heading) in moves.items():
+                assert log[eid].kind == "move" and log[eid].to_xy == model.now[point]
+                assert heading == log[eid].heading_deg
 
 
 @pytest.mark.parametrize("backend", BACKENDS)

@@ -346,25 +346,19 @@ def mosaic_rotations(project: Any) -> dict[int, float]:
     with: the effective move's ``heading_deg`` minus the traverse's reported heading (0 where
     it has none), wrapped to [-180, 180); locations without a heading are left out."""
     from .. import corrections
-    from ..models import Correction
 
-    evs = corrections.events(project)
-    by_id = {e.id: e for e in evs}
-    # Replay with each move's id as its position: the effective anchor names its event.
-    tagged = [Correction(e.id, e.ts, e.user, e.kind, e.point, e.from_xy,
-                         (float(e.id), 0.0) if e.kind == "move" else e.to_xy, e.target)
-              for e in evs]
-    st = corrections.replay(tagged)
+    moves = corrections.effective_moves(project)
+    if not any(h is not None for _, h in moves.values()):
+        return {}
     trav = project.traverse()
     out: dict[int, float] = {}
-    for p, (eid, _) in st.anchors.items():
-        ev = by_id.get(int(eid))
-        if ev is None or ev.heading_deg is None:
+    for p, (_, heading) in moves.items():
+        if heading is None:
             continue
         h0 = 0.0
         if trav is not None and 0 <= p < len(trav) and math.isfinite(float(trav.heading[p])):
             h0 = float(trav.heading[p])
-        out[int(p)] = (float(ev.heading_deg) - h0 + 180.0) % 360.0 - 180.0
+        out[int(p)] = (float(heading) - h0 + 180.0) % 360.0 - 180.0
     return out
 
 

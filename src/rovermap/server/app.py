@@ -11,9 +11,11 @@ import contextlib
 import json
 import math
 import threading
+import time
 from collections.abc import AsyncIterator
 from typing import TYPE_CHECKING, Any
 
+import msgspec
 import numpy as np
 from starlette.applications import Starlette
 from starlette.exceptions import HTTPException
@@ -53,6 +55,8 @@ class SiteState:
         self.listeners: set[asyncio.Queue[Any]] = set()
         self._overlay: Overlay | None = None
         self._rotations: tuple[tuple[int, int], dict[str, float]] | None = None
+        self.traverse_body: tuple[tuple[int, int, int], bytes] | None = None
+        """The last ``/api/traverse`` body and the versions it shows (:func:`traverse`)."""
 
     def overlay(self) -> Overlay:
         """This project's mosaic overlay (masks and cached plans, :mod:`rovermap.overlay.plan`),
@@ -247,15 +251,30 @@ def places(request: Request) -> JSONResponse:
 
 
 # -- traverse and corrections -----------------------------------------------------------------
-def traverse(request: Request) -> JSONResponse:
-    pos, anchors, trav, version = _state(request).path()
+def traverse(request: Request) -> Response:
+    """``GET /api/traverse``: the whole traverse, reported and corrected.  Every page reloads
+    it after each change it hears of, so the encoded body is kept per state (corrections,
+    traverse and mosaics versions) and sent as is to every page asking for the same one."""
+    st = _state(request)
+    v = st.versions()
+    key = (v["version"], v["traverse_version"], v["mosaics_version"])
+    cached = st.traverse_body
+    if cached is not None and cached[0] == key:
+        return Response(cached[1], media_type="application/json")
+    body = bytes(JSONResponse(_traverse_json(st, v)).body)
+    st.traverse_body = (key, body)
+    return Response(body, media_type="application/json")
+
+
+def _traverse_json(st: SiteState, v: dict[str, int]) -> dict[str, Any]:
+    pos, anchors, trav, version = st.path(v)
     if trav is None:
-        return JSONResponse({"version": version, "n": 0, "reported": [], "corrected": [],
-                             "sol": [], "site": [], "drive": [], "pairs": [], "anchors": {},
-                             "locations": [], "reference": None, "mosaic_rotations": {}})
-    products = (int(m["point"]) for m in _state(request).project.mosaics())
+        return {"version": version, "n": 0, "reported": [], "corrected": [],
+                "sol": [], "site": [], "drive": [], "pairs": [], "anchors": {},
+                "locations": [], "reference": None, "mosaic_rotations": {}}
+    products = (int(m["point"]) for m in st.project.mosaics())
     ref = trav.corrected_xy
-    return JSONResponse({
+    return {
         "version": version,
         "n": len(trav),
         "reported": trav.xy.ravel().tolist(),
@@ -270,8 +289,8 @@ def traverse(request: Request) -> JSONResponse:
         [v if math.isfinite(v) else None for v in ref.ravel().tolist()],
         # per anchored location whose correction carries a heading: the rotation (degrees
         # clockwise) its mosaic and DEM are drawn with (rovermap.localize.run.mosaic_rotations)
-        "mosaic_rotations": _state(request).rotations(),
-    })
+        "mosaic_rotations": st.rotations(v),
+    }
 
 
 def location(request: Request) -> JSONResponse:
@@ -382,6 +401,7 @@ POLL_SECONDS = 0.02
 """How often a server on SQLite re-reads the counters when nothing woke it (another process's
 commit, the CLI): one indexed read."""
 PG_POLL_SECONDS = 0.1
+_PING: tuple[Change, str] = (("ping", {}, None), ": keep-alive\n\n")
 """The same on PostgreSQL, where another server's commit wakes it at once (LISTEN/NOTIFY)."""
 
 
@@ -428,10 +448,16 @@ async def _poller(app: Starlette) -> None:
     st: SiteState = app.state.site
     last = await asyncio.to_thread(st.versions)
     poll = POLL_SECONDS if st.project.db_url is None else PG_POLL_SECONDS
+    keepalive = app.state.settings.sse_keepalive
+    ping_at = time.monotonic() + keepalive
     while True:
         with contextlib.suppress(asyncio.TimeoutError):
             await asyncio.wait_for(app.state.wake.wait(), timeout=poll)
         app.state.wake.clear()
+        if time.monotonic() >= ping_at:  # one timer for every listener, not one each
+            ping_at = time.monotonic() + keepalive
+            for q in list(st.listeners):
+                q.put_nowait(_PING)
         try:
             now, changes = await asyncio.to_thread(_changes, st.project, last)
         except Exception:
@@ -470,17 +496,16 @@ async def stream(request: Request) -> StreamingResponse:
                 yield _sse(change)
             sent = now
             while True:
-                try:
-                    async with asyncio.timeout(15):
-                        items = [await q.get()]
-                except TimeoutError:
-                    yield ": keep-alive\n\n"
-                    continue
+                items = [await q.get()]  # the poller sends keep-alives (settings.sse_keepalive)
                 while not q.empty():  # what queued meanwhile goes out in one write
                     items.append(q.get_nowait())
                 out = []
                 for change, text in items:
                     kind, versions, _ = change
+                    if kind == "ping":
+                        if len(items) == 1:
+                            out.append(text)
+                        continue
                     if kind == "correction" and versions["version"] <= sent["version"]:
                         continue  # already replayed
                     if kind == "version" and versions == sent:

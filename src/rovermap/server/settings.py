@@ -9,6 +9,7 @@ Sample (all optional)::
                                       # package's rovermap/server/static (npm run build)
     ROVERMAP_TILE_CACHE_MB=256        # in-memory tile cache per worker
     ROVERMAP_MAX_BODY=65536           # largest accepted JSON request body, bytes
+    ROVERMAP_SSE_KEEPALIVE=15         # seconds between keep-alive comments on /api/stream
 
 ``ROVERMAP_WEB_DIR`` (the unbundled source folder of earlier versions) is no longer read: the
 front end is always the built one.
@@ -30,6 +31,9 @@ class Settings:
     """The built front end; None: the package's ``static`` folder (see :mod:`.frontend`)."""
     tile_cache_mb: int = 256
     max_body: int = 65536
+    sse_keepalive: float = 15.0
+    """Seconds between the keep-alive comments every ``/api/stream`` gets (proxies close
+    connections idle for long; nginx's default is 60 s)."""
     allowed_hosts: tuple[str, ...] = ()
     """Host names accepted besides the bind address and localhost (H4: --allowed-host)."""
 
@@ -44,6 +48,7 @@ class Settings:
             static_dir=Path(static) if static else None,
             tile_cache_mb=int(env.get("ROVERMAP_TILE_CACHE_MB", "256")),
             max_body=int(env.get("ROVERMAP_MAX_BODY", "65536")),
+            sse_keepalive=float(env.get("ROVERMAP_SSE_KEEPALIVE", "15")),
             allowed_hosts=tuple(h for h in env.get("ROVERMAP_ALLOWED_HOSTS", "").split(",") if h),
         )
         return cls(**{**s.__dict__, **{k: v for k, v in overrides.items() if v is not None}})
