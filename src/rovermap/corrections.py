@@ -46,6 +46,7 @@ import math
 import threading
 import unicodedata
 import weakref
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -326,6 +327,7 @@ def append(
     target: int | None = None,
     heading_deg: float | None = None,
     auto: bool = False,
+    also: Callable[[Any], None] | None = None,
 ) -> Correction:
     """Validate and append one event; return it once it is committed (durable).
 
@@ -333,7 +335,10 @@ def append(
     refused with :class:`ConflictError` (nothing changes) when an event after it changed that
     location's anchor; an ``undo``, ``redo`` or ``restore`` when it is not the current version
     (the module docstring).  ``None`` skips the check (the CLI acting on the newest state).
-    ``heading_deg`` (degrees, stored modulo 360) is only for a move.
+    ``heading_deg`` (degrees, stored modulo 360) is only for a move.  ``also(db)`` runs in
+    the same transaction, after the checks and before the event is written: a change that must
+    commit with the event or not at all (accepting a proposal); an error it raises rolls both
+    back.
     """
     if kind not in ("move", "reset", "undo", "redo", "restore"):
         raise InputError(f"unknown correction kind {kind!r}")
@@ -349,6 +354,8 @@ def append(
         with cache.lock:  # the cache is read here and only advanced from committed events
             st = _advance(db, cache)
             point, target, from_xy = _check_edit(db, st, kind, base_version, point, target)
+        if also is not None:
+            also(db)
         row = db.execute(
             'INSERT INTO events ("user", kind, point, from_x, from_y, to_x, to_y, target, '
             "heading_deg, auto) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING *",
@@ -409,10 +416,11 @@ def move(
     base_version: int | None,
     heading_deg: float | None = None,
     auto: bool = False,
+    also: Callable[[Any], None] | None = None,
 ) -> Correction:
     """Anchor location ``point`` at ``to`` (:func:`append` of a ``move``)."""
     return append(project, "move", user=user, base_version=base_version, point=point, to=to,
-                  heading_deg=heading_deg, auto=auto)
+                  heading_deg=heading_deg, auto=auto, also=also)
 
 
 def _current_position(db: Any, anchors: Anchors, point: int) -> tuple[float, float]:

@@ -13,6 +13,7 @@ from click.testing import CliRunner
 
 from rovermap import corrections
 from rovermap.cli import main
+from rovermap.errors import ConflictError
 from rovermap.localize import run
 from rovermap.localize.grid import rotate_dem
 from rovermap.navcam.products import write_dem_tif
@@ -43,6 +44,38 @@ def test_every_proposal_change_bumps_the_counter(fresh_site: Site) -> None:
         with pytest.raises(Exception, match="already rejected"):
             run.reject(p, 2)
         assert run.proposals_version(p) == 4  # a refused change bumps nothing
+    finally:
+        p.close()
+
+
+def test_accept_is_one_transaction(fresh_site: Site, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The move and the proposal's closing commit together: a stale accept changes neither,
+    and a proposal replaced or closed between reading and writing is a conflict."""
+    p = Project(fresh_site.root)
+    try:
+        run.store(p, _prop(1))
+        base = corrections.state(p).version
+        corrections.move(p, 1, (5.0, 5.0), user="bo", base_version=None)
+        with pytest.raises(ConflictError):  # location 1 changed since `base`
+            run.accept(p, 1, user="ana", base_version=base)
+        assert run.proposals(p)[0]["status"] == "open"
+        before = p.versions()
+        real = run._proposal_row
+
+        def stale_read(project: Project, point: int) -> object:
+            row = real(project, point)
+            run.store(project, _prop(point, x=3.0))  # re-localized meanwhile
+            return row
+
+        with monkeypatch.context() as m:
+            m.setattr(run, "_proposal_row", stale_read)
+            with pytest.raises(ConflictError, match="changed meanwhile"):
+                run.accept(p, 1, user="ana")
+        after = p.versions()
+        assert after["version"] == before["version"]  # no move written
+        assert run.proposals(p)[0]["status"] == "open" and run.proposals(p)[0]["x"] == 3.0
+        ev = run.accept(p, 1, user="ana")
+        assert ev.to_xy == (3.0, 2.0) and run.proposals(p)[0]["status"] == "accepted"
     finally:
         p.close()
 

@@ -39,7 +39,7 @@ from rasterio.windows import Window as RWindow
 from scipy import ndimage
 
 from ..body import SiteFrame
-from ..errors import InputError, NotFoundError
+from ..errors import ConflictError, InputError, NotFoundError
 from ..jobs import run_jobs
 from ..project import bump_counter
 from .register import ACCEPT, Registration, Window, register
@@ -321,14 +321,25 @@ def accept(project: Any, point: int, *, user: str, base_version: int | None = No
     from .. import corrections
 
     row = _proposal_row(project, point)
-    if row["status"] != "open":
-        raise InputError(f"location {point}: its proposal is already {row['status']}")
-    ev = corrections.move(project, int(point), (float(row["x"]), float(row["y"])), user=user,
-                          base_version=base_version, heading_deg=row["heading_deg"], auto=True)
-    with project.transaction() as db:
+
+    def close(db: Any) -> None:  # in the move's transaction: both commit, or neither
+        now = db.execute("SELECT status, x, y, heading_deg FROM proposals WHERE point = ?",
+                         (int(point),)).fetchone()
+        if now is None or now["status"] != "open" or (now["x"], now["y"], now["heading_deg"]) \
+                != (row["x"], row["y"], row["heading_deg"]):
+            status = "gone" if now is None else now["status"]
+            raise ConflictError(f"location {point}: its proposal changed meanwhile (now "
+                                f"{status}); refresh and look again",
+                                current_version=int(db.execute(
+                                    "SELECT COALESCE(MAX(id), 0) FROM events").fetchone()[0]))
         db.execute("UPDATE proposals SET status = 'accepted' WHERE point = ?", (int(point),))
         bump_counter(db, PROPOSALS_VERSION)
-    return ev
+
+    if row["status"] != "open":
+        raise InputError(f"location {point}: its proposal is already {row['status']}")
+    return corrections.move(project, int(point), (float(row["x"]), float(row["y"])), user=user,
+                            base_version=base_version, heading_deg=row["heading_deg"],
+                            auto=True, also=close)
 
 
 def reject(project: Any, point: int) -> None:
