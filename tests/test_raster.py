@@ -161,3 +161,14 @@ def test_query_real_gale_dem(tmp_path: Path) -> None:
     # site (0, 0) is the DEM centre (col 174, row 168.5): (0.5, -0.5) is in pixel (169, 174)
     v = query_layers(proj, 0.5, -0.5)["elevation"]["value"]
     assert v == pytest.approx(float(z[169, 174]))
+
+
+def test_query_skips_an_image_layer_without_a_pyramid(tmp_path: Path) -> None:
+    """A layer registered before its pyramid was built (no grid in its info) has no value
+    to show: the query answers without it instead of failing (found by the API fuzzer)."""
+    from tests.conftest import make_project
+
+    p = make_project(tmp_path / "site", n=10)
+    p.add_layer("base", "Base", "image", {"kind": "image", "extent": [0, 0, 1, 1]})
+    assert query_layers(p, 0.0, 1.0)["pixels"] == []
+    p.close()

@@ -198,6 +198,7 @@ class Project:
         for sub in ("tiles", "imports", "navcam"):
             (self.root / sub).mkdir(parents=True, exist_ok=True)
         self._local = threading.local()
+        self._pool: Any = None  # rovermap.db.postgres.Pool, made on first use
         self._queue_lock = threading.RLock()
         self._queue_depth = 0
         self._queue_fd: tuple[int, int] | None = None  # (pid that opened it, fd)
@@ -237,10 +238,9 @@ class Project:
         the same calls, when the project lives in PostgreSQL)."""
         conn = getattr(self._local, "conn", None)
         if conn is None and self.db_url is not None:
-            from .db.postgres import Connection
-
-            conn = Connection(self.db_url)
-            self._local.conn = conn
+            lease = self.pg_pool().lease()  # back to the pool when this thread ends
+            self._local.lease = lease
+            conn = self._local.conn = lease.conn
         if conn is None:
             conn = sqlite3.connect(self.db_path, timeout=30.0, isolation_level=None)
             conn.row_factory = sqlite3.Row
@@ -249,6 +249,22 @@ class Project:
             conn.execute("PRAGMA foreign_keys=ON")
             self._local.conn = conn
         return conn
+
+    def pg_pool(self) -> Any:
+        """This project's :class:`rovermap.db.postgres.Pool` (PostgreSQL only)."""
+        assert self.db_url is not None
+        with self._queue_lock:
+            if self._pool is None:
+                from .db.postgres import Pool
+
+                self._pool = Pool(self.db_url)
+            return self._pool
+
+    def warm(self, n: int = 4) -> None:
+        """Have ``n`` database connections open and idle (PostgreSQL; a no-op on SQLite,
+        whose connections are cheap): a server calls it at start."""
+        if self.db_url is not None:
+            self.pg_pool().warm(n)
 
     @contextmanager
     def transaction(self) -> Iterator[sqlite3.Connection]:
@@ -377,10 +393,17 @@ class Project:
         return int(self.db.execute("PRAGMA user_version").fetchone()[0])
 
     def close(self) -> None:
+        """Close this thread's connection (and, on PostgreSQL, the idle ones of the pool)."""
         conn = getattr(self._local, "conn", None)
-        if conn is not None:
+        lease = getattr(self._local, "lease", None)
+        if lease is not None:
+            lease.close()
+            self._local.lease = None
+        elif conn is not None:
             conn.close()
-            self._local.conn = None
+        self._local.conn = None
+        if self._pool is not None:
+            self._pool.close()
         if self._queue_lock.acquire(timeout=QUEUE_SECONDS):
             try:
                 if self._queue_depth == 0 and self._queue_fd is not None:

@@ -301,7 +301,11 @@ def _sample_manual(path: str, info: dict[str, Any], x: float, y: float) -> list[
 
 
 def _sample_tile(folder: Path, info: dict[str, Any], x: float, y: float) -> list[float] | None:
-    """The value of the full-resolution tile's pixel at (x, y) (alpha dropped)."""
+    """The value of the full-resolution tile's pixel at (x, y) (alpha dropped); None where
+    there is none, also for a layer whose pyramid is not built (its info has no grid)."""
+    if not all(k in info for k in ("extent", "resolution", "width", "height", "tile_size",
+                                   "path", "max_zoom")):
+        return None
     xmin, _, _, ymax = info["extent"]
     res = float(info["resolution"])
     col, row = math.floor((x - xmin) / res), math.floor((ymax - y) / res)

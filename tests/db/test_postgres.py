@@ -85,3 +85,26 @@ def test_two_servers_share_one_state_and_stream(tmp_path, pg, monkeypatch):
                            json={"point": 9, "x": 5.0, "y": 5.0, "base_version": base})
         assert stale.status_code == 409
         assert httpx.get(f"{a}/api/traverse").json()["anchors"]["9"] == [1.0, 2.0]
+
+
+def test_a_thread_s_connection_goes_back_to_the_pool(tmp_path, pg):
+    """A server thread that ends hands its connection to the next thread (no new backend
+    per thread); one that ended mid-transaction does not; warm() opens idle ones ahead."""
+    p = Project(tmp_path / "site", create=True, db=pg)
+    pids: list[int] = []
+
+    def use(mid_transaction: bool = False) -> None:
+        pids.append(int(p.db.execute("SELECT pg_backend_pid()").fetchone()[0]))
+        if mid_transaction:
+            p.db.raw.execute("BEGIN")
+
+    for mid in (False, False, True, False):
+        t = threading.Thread(target=use, args=(mid,))
+        t.start()
+        t.join()
+    assert pids[0] == pids[1] == pids[2]  # reused
+    assert pids[3] != pids[2]  # the one left in a transaction was closed, not reused
+    p.warm(3)
+    assert len(p.pg_pool()._idle) == 3
+    p.close()
+    assert p.pg_pool()._idle == []

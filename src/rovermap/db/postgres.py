@@ -13,12 +13,14 @@ and fan the change out to their SSE clients (:func:`listen`).
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import threading
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from typing import Any
 
 import psycopg
+from psycopg.pq import TransactionStatus
 from psycopg.rows import RowMaker
 
 WRITE_LOCK = 0x726F7665  # "rove"
@@ -181,6 +183,74 @@ class Connection:
 
     def close(self) -> None:
         self.raw.close()
+
+
+class Pool:
+    """Idle connections of one database, kept when the thread that used one ends.
+
+    The repository gives each thread its own connection (a transaction stays on one).  Server
+    threads come and go (anyio's workers end after 10 s idle), and a new PostgreSQL connection
+    costs a backend process and its catalog caches: tens of milliseconds on the request that
+    opens it.  A thread therefore takes a :class:`Lease` from here, and when the thread ends the
+    lease hands its connection back for the next one, unless it is broken or mid-transaction.
+    """
+
+    def __init__(self, url: str) -> None:
+        self.url = url
+        self._idle: list[Connection] = []
+        self._lock = threading.Lock()
+
+    def lease(self) -> Lease:
+        with self._lock:
+            conn = self._idle.pop() if self._idle else None
+        return Lease(conn if conn is not None else Connection(self.url), self)
+
+    def give_back(self, conn: Connection) -> None:
+        if conn.raw.closed or conn.raw.info.transaction_status != TransactionStatus.IDLE:
+            with contextlib.suppress(Exception):
+                conn.close()
+            return
+        with self._lock:
+            self._idle.append(conn)
+
+    def warm(self, n: int) -> None:
+        """Open connections until ``n`` are idle (server start: the first requests after a
+        restart then find them ready)."""
+        while True:
+            with self._lock:
+                if len(self._idle) >= n:
+                    return
+            conn = Connection(self.url)
+            with self._lock:
+                self._idle.append(conn)
+
+    def close(self) -> None:
+        with self._lock:
+            idle, self._idle = self._idle, []
+        for conn in idle:
+            with contextlib.suppress(Exception):
+                conn.close()
+
+
+class Lease:
+    """One thread's connection from a :class:`Pool`, handed back when the lease is dropped
+    (the thread ended: its ``threading.local`` goes, and this with it)."""
+
+    def __init__(self, conn: Connection, pool: Pool) -> None:
+        self.conn: Connection | None = conn
+        self.pool = pool
+
+    def close(self) -> None:
+        """Close the connection instead of handing it back."""
+        conn, self.conn = self.conn, None
+        if conn is not None:
+            conn.close()
+
+    def __del__(self) -> None:
+        conn, self.conn = self.conn, None
+        if conn is not None:
+            with contextlib.suppress(Exception):
+                self.pool.give_back(conn)
 
 
 def create_schema(conn: Connection) -> None:

@@ -401,6 +401,9 @@ POLL_SECONDS = 0.02
 """How often a server on SQLite re-reads the counters when nothing woke it (another process's
 commit, the CLI): one indexed read."""
 PG_POLL_SECONDS = 0.1
+WARM_CONNECTIONS = 6
+"""PostgreSQL connections a server opens at start, idle in the project's pool (about the
+worker threads a busy server keeps: asyncio's default executor has ``cpu + 4``)."""
 _PING: tuple[Change, str] = (("ping", {}, None), ": keep-alive\n\n")
 """The same on PostgreSQL, where another server's commit wakes it at once (LISTEN/NOTIFY)."""
 
@@ -631,6 +634,8 @@ def create_app(settings: Settings) -> Any:
     async def lifespan(app: Starlette) -> AsyncIterator[None]:
         task = asyncio.create_task(_poller(app))
         app.state.site.overlay().preload(project)  # masks in the background (overlay/plan.py)
+        # PostgreSQL connections opened before the first requests need them (db/postgres.py)
+        warm = asyncio.create_task(asyncio.to_thread(project.warm, WARM_CONNECTIONS))
         stop = threading.Event()
         if project.db_url is not None:  # other servers' commits wake the poller at once
             from ..db.postgres import listen
@@ -646,6 +651,8 @@ def create_app(settings: Settings) -> Any:
             task.cancel()
             with contextlib.suppress(asyncio.CancelledError):
                 await task
+            with contextlib.suppress(Exception):
+                await warm
 
     app = Starlette(routes=routes, lifespan=lifespan,
                     exception_handlers={RovermapError: rovermap_error,
