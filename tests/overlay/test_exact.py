@@ -24,8 +24,13 @@ from rovermap.overlay.cache import MaskStore, MosaicMasks, build_masks, read_npz
 from rovermap.overlay.cull import (
     CoverageCuller,
     Placement,
+    from_bits,
+    grid_bits,
+    has_block,
+    has_block_bits,
     placement_for,
     sample_indices,
+    to_bits,
     unit_cells,
     window,
 )
@@ -77,8 +82,10 @@ class MemoryMasks:
     """Masks held in memory: ``tile`` (unpacked, any mask source) and ``for_mosaic`` (packed
     :class:`MosaicMasks`, as :class:`MaskStore` gives them)."""
 
-    def __init__(self, masks: dict[int, Masks], packed: bool) -> None:
+    def __init__(self, masks: dict[int, Masks], packed: bool, prepared: bool = False) -> None:
         self.masks = masks
+        self.prepared = prepared
+        self.kept: dict[int, MosaicMasks] = {}
         if packed:
             self.for_mosaic = self._for_mosaic
 
@@ -87,6 +94,13 @@ class MemoryMasks:
         return self.masks[m.point].get((z, x, y))
 
     def _for_mosaic(self, m: PlacedMosaic) -> MosaicMasks:
+        if m.point not in self.kept:  # kept, as a MaskStore does: bitsets made once each
+            self.kept[m.point] = self._make(m)
+            if self.prepared:
+                self.kept[m.point].prepare_bits()
+        return self.kept[m.point]
+
+    def _make(self, m: PlacedMosaic) -> MosaicMasks:
         tiles = self.masks[m.point]
         rows = {k: i for i, k in enumerate(tiles)}
         may = np.array([np.packbits(a.ravel()) for a, _ in tiles.values()]).reshape(-1, N * N // 8)
@@ -149,20 +163,25 @@ def test_plans_equal_the_reference(seed: int) -> None:
     index, masks = scene(seed)
     rng = np.random.default_rng(seed + 1)
     ref_src = MemoryMasks(masks, packed=False)
-    # map pixels of 1/8 .. 4 times the finest mosaic pixel (0.5 m), and an odd scale
-    for res0 in (0.5 * 2.0**14, 0.75 * 2.0**14):
-        grid = MapGrid(origin=(-40.0, 40.0), res0=res0, tile_size=N * 2)
-        for z in range(11, 17):
-            res = grid.resolution(z)
-            for _ in range(2):
-                x, y = grid.tile_at(z, *rng.uniform(-12, 12, 2))
-                b = grid.tile_bounds(z, x, y)
-                for erosion in (1, 2, 3, 4):
-                    want = reference_plan(index, ref_src.tile, b, res, erosion, N * 2)
-                    for packed in (True, False):
-                        got = plan_tile(index, MemoryMasks(masks, packed), b, res,
-                                        erosion=erosion, tile_size=N * 2)
-                        assert got == want, (z, x, y, erosion, packed)
+    # map pixels of 1/8 .. 4 times the finest mosaic pixel (0.5 m), and an odd scale; map
+    # tiles as wide as the masks (their bitsets are the packed rows, prepared or not) and
+    # twice as wide; one culler per source kept over the map tiles (bitsets made once)
+    for size in (N, N * 2):
+        sources = [MemoryMasks(masks, packed, prepared) for packed, prepared in
+                   ((True, False), (True, True), (False, False))]
+        for res0 in (0.5 * 2.0**14, 0.75 * 2.0**14):
+            grid = MapGrid(origin=(-40.0, 40.0), res0=res0 * 2 * N / size, tile_size=size)
+            for z in range(11, 17):
+                res = grid.resolution(z)
+                for _ in range(2):
+                    x, y = grid.tile_at(z, *rng.uniform(-12, 12, 2))
+                    b = grid.tile_bounds(z, x, y)
+                    for erosion in (1, 2, 3, 4):
+                        want = reference_plan(index, ref_src.tile, b, res, erosion, size)
+                        for k, src in enumerate(sources):
+                            got = plan_tile(index, src, b, res, erosion=erosion,
+                                            tile_size=size)
+                            assert got == want, (size, z, x, y, erosion, k)
 
 
 @settings(max_examples=300, deadline=None)
@@ -182,6 +201,53 @@ def test_unit_cells_equal_sample_indices(n: int, whole: int, frac: float, ulps: 
         return
     assert got[0] == j0 and got[1] - got[0] == u.size
     assert np.arange(n)[got[2]].tolist() == u.tolist()
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(1, 12), st.integers(1, 12), st.integers(1, 5), st.integers(0, 2**31 - 1))
+def test_has_block_bits_is_erosion_with_border_set(h: int, w: int, k: int, seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    a = rng.random((h, w)) < rng.uniform(0.3, 1.0)
+    want = bool(ndimage.binary_erosion(a, np.ones((k, k), bool), border_value=1).any()) \
+        if k > 1 else bool(a.any())
+    assert has_block_bits(to_bits(a, 0, 0, w), k, grid_bits(h, w)) == want
+    assert has_block(a, k) == want
+    assert from_bits(to_bits(a, 0, 0, w), h, w).tolist() == a.tolist()
+    # placed at an offset in a larger map tile: the bits of the window
+    r0, c0 = int(rng.integers(0, 4)), int(rng.integers(0, 4))
+    big = np.zeros((h + 4, w + 4), bool)
+    big[r0: r0 + h, c0: c0 + w] = a
+    assert from_bits(to_bits(a, r0, c0, w + 4), h + 4, w + 4).tolist() == big.tolist()
+    g = grid_bits(h + 4, w + 4)
+    assert from_bits(g.rect(r0, r0 + h, c0, c0 + w), h + 4, w + 4)[big].all()
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.sampled_from([1, 2]), st.integers(0, 1), st.integers(0, 1),
+       st.sampled_from([N // 2, N, N * 2]))
+def test_mask_bits_are_the_sampled_masks(seed: int, step: int, pr: int, pc: int,
+                                         width: int) -> None:
+    index, masks = scene(seed)
+    src = MemoryMasks(masks, packed=True)
+    for m in index.mosaics[:3]:
+        mm = src.for_mosaic(m)
+        for i in range(min(4, len(mm.sure_row))):
+            for sure in (False, True):
+                a = mm.unpacked(i)[int(sure)][pr % step::step, pc % step::step]
+                got = mm.bits(i, sure, step, pr % step, pc % step, width)
+                if a.shape[1] > width:
+                    assert got is None
+                else:
+                    assert got is not None
+                    assert from_bits(got, a.shape[0], width)[:, : a.shape[1]].tolist() \
+                        == a.tolist()
+                    assert got >> (width * a.shape[0]) == 0
+        kept = dict(mm._bits)
+        mm._bits.clear()
+        mm.prepare_bits()
+        for key, v in kept.items():
+            if key[2] == 1 and key[5] == mm.cells:
+                assert mm._bits[key] == v
 
 
 def test_hidden_only_when_nothing_can_show() -> None:

@@ -18,8 +18,9 @@ of 30 m at 4 cm in 200 x 200 m, 1024 x 1024 px views, a loaded 2-core machine):
 
 * an uncached plan costs 4-15 ms per 256 px map tile (median; numpy, one core; since
   session 5's one-read masks and packed-row culling, 5.5 ms on average over the 137 map tiles
-  of ``benchmarks/team.py``'s cold pass, quiet machine), a cached one 0.1-0.25 ms, and its
-  JSON is about 1.2-1.7 KB;
+  of ``benchmarks/team.py``'s cold pass, quiet machine; since session 6's culling on
+  big-integer bitsets, :class:`CoverageCuller`, 1.4 ms of plan work with the masks loaded,
+  2.5 ms before, load 2-6), a cached one 0.1-0.25 ms, and its JSON is about 1.2-1.7 KB;
 * culling in the browser would first need the masks of every mosaic in view: 2.1-2.3 MB of
   ``masks.npz`` for the sequence, half the 4.4 MB of tiles the culled client fetches in it and
   most of the 3.5 MB that culling saves, plus a JavaScript port of the pipeline running the

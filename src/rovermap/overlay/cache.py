@@ -32,7 +32,7 @@ import zipfile
 import zlib
 from collections import OrderedDict
 from collections.abc import Hashable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -41,7 +41,7 @@ from PIL import Image
 
 from ..build import atomic_file
 from ..errors import InputError, InputNotFoundError, RovermapError
-from .cull import BoolArray, binarize
+from .cull import BoolArray, binarize, to_bits
 from .index import Bounds, MapGrid, PlacedMosaic, check_info, intersects, level_tiles
 
 MASKS_NAME = "masks.npz"
@@ -232,6 +232,10 @@ def _parse_npz(data: bytes) -> dict[str, np.ndarray]:
     return out
 
 
+_REVERSED_BITS = bytes(int(f"{b:08b}"[::-1], 2) for b in range(256))
+"""``bytes.translate`` table reversing the bit order of each byte."""
+
+
 @dataclass
 class MosaicMasks:
     """The loaded ``masks.npz`` of one mosaic."""
@@ -245,6 +249,9 @@ class MosaicMasks:
     sure: np.ndarray
     sure_row: list[int]
     nbytes_file: int
+    _bits: dict[tuple[int, bool, int, int, int, int], int] = field(
+        default_factory=dict, repr=False, compare=False)
+    """Bitsets made by :meth:`bits`."""
 
     @classmethod
     def load(cls, path: Path) -> MosaicMasks:
@@ -280,6 +287,59 @@ class MosaicMasks:
             return may, may
         sure = np.unpackbits(self.sure[j], count=n * n).reshape(n, n).view(bool)
         return may, sure
+
+    def differs(self, i: int) -> bool:
+        """Whether tile ``i``'s (its row in ``may``) sure mask differs from its may mask."""
+        return self.sure_row[i] >= 0
+
+    def unpacked(self, i: int) -> tuple[BoolArray, BoolArray]:
+        """``(may, sure)`` of tile ``i`` (its row in ``may``), ``cells x cells`` each."""
+        n = self.cells
+        may = np.unpackbits(self.may[i], count=n * n).reshape(n, n).view(bool)
+        j = self.sure_row[i]
+        if j < 0:
+            return may, may
+        return may, np.unpackbits(self.sure[j], count=n * n).reshape(n, n).view(bool)
+
+    def bits(self, i: int, sure: bool, step: int, row_phase: int, col_phase: int,
+             width: int) -> int | None:
+        """Tile ``i``'s may (or sure) mask sampled every ``step`` cells from cell
+        ``(row_phase, col_phase)``, ``A = M[row_phase::step, col_phase::step]``, as a bitset
+        of row stride ``width`` (:func:`~.cull.to_bits`: bit ``width a + b`` is ``A[a, b]``),
+        made once and kept (about ``width x cells / step`` bits); None when a row of ``A``
+        is wider than ``width``.  Thread-safe (two threads may make the same one)."""
+        key = (i, sure and self.sure_row[i] >= 0, step, row_phase, col_phase, width)
+        got = self._bits.get(key)
+        if got is None:
+            n = self.cells
+            if step == 1 and width == n and n % 8 == 0:
+                # the packed rows as they are, each byte's bits reversed (np.packbits puts
+                # the first cell in the high bit): one C call
+                row = self.sure[self.sure_row[i]] if key[1] else self.may[i]
+                got = int.from_bytes(row.tobytes().translate(_REVERSED_BITS), "little")
+            else:
+                a = self.unpacked(i)[1 if key[1] else 0][row_phase::step, col_phase::step]
+                got = -1 if a.shape[1] > width else to_bits(a, 0, 0, width)
+            self._bits[key] = got
+        return None if got < 0 else got
+
+    def prepare_bits(self) -> None:
+        """Make ahead the bitsets :meth:`bits` gives for map tiles as wide as a mask, at one
+        map pixel per cell (step 1): every tile's, from the packed rows with each byte's bits
+        reversed in one C call (a warm-up, :meth:`MaskStore.preload`)."""
+        n = self.cells
+        if n % 8:
+            return
+        nb = n * n // 8
+        for arr, sure in ((self.may, False), (self.sure, True)):
+            if arr.shape[0] == 0 or arr.shape[1] != nb:
+                continue
+            buf = memoryview(arr.tobytes().translate(_REVERSED_BITS))
+            rows = ([(j, i) for i, j in enumerate(self.sure_row) if j >= 0] if sure
+                    else [(i, i) for i in range(arr.shape[0])])
+            for j, i in rows:
+                self._bits.setdefault((i, sure, 1, 0, 0, n),
+                                      int.from_bytes(buf[j * nb: (j + 1) * nb], "little"))
 
     def packed(self, z: int, x: int, y: int) -> tuple[np.ndarray, np.ndarray | None] | None:
         """``(may, sure)`` of a tile as packed bits (``np.packbits`` of the ``cells x cells``
@@ -356,7 +416,8 @@ class MaskStore:
 
     def preload(self, pyramid_dirs: Sequence[Path]) -> int:
         """Load the masks files of ``pyramid_dirs`` (at most :attr:`capacity`) that exist and
-        are not older than their pyramid; return how many were loaded.  A warm-up, e.g. in a
+        are not older than their pyramid, with their bitsets (:meth:`MosaicMasks.prepare_bits`);
+        return how many were loaded.  A warm-up, e.g. in a
         background thread at server start (:meth:`~.plan.Overlay.preload`): plans asked for
         meanwhile load what they need themselves, each file once (:meth:`masks`); missing
         or stale files are left to them (building one decodes every tile of its pyramid)."""
@@ -366,7 +427,7 @@ class MaskStore:
                 if self._known(d) or (d / MASKS_NAME).stat().st_mtime_ns \
                         < (d / "pyramid.json").stat().st_mtime_ns:
                     continue
-                self.masks(d)
+                self.masks(d).prepare_bits()
                 n += 1
             except (OSError, RovermapError):  # gone or bad meanwhile: a plan will say so
                 continue

@@ -31,9 +31,11 @@ map pixels' centres, as :func:`composite` draws it.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 import numpy.typing as npt
@@ -288,6 +290,122 @@ def window(placement: Placement, n: int, shape: tuple[int, int]) -> Window:
     return Window(r0, c0, rows, cols, unit)
 
 
+class GridBits:
+    """Constant bitsets of an ``h x w`` map tile, for :class:`CoverageCuller`.
+
+    A *bitset* is a Python int whose bit ``w r + c`` stands for map pixel ``(r, c)`` (row
+    major, bit 0 the top-left pixel).  A bitwise AND, OR or shift of two such ints is one C
+    loop over ``w h / 8`` bytes (8 KB for 256 x 256, about a microsecond), where the same on
+    numpy arrays costs several microseconds of call overhead each, releases the interpreter
+    lock (which other server threads then hold for up to a switch interval) and allocates.
+
+    ``cols_below[c]``: the pixels of the columns ``< c`` (all rows); ``rows_below[r]``: those of
+    the rows ``< r``; a rectangle is ``(cols_below[c1] ^ cols_below[c0]) & (rows_below[r1] ^
+    rows_below[r0])`` (:meth:`rect`).
+
+    Examples
+    --------
+    >>> g = grid_bits(2, 3)
+    >>> bin(g.full), bin(g.rect(0, 1, 1, 3)), bin(g.cols_below[1])
+    ('0b111111', '0b110', '0b1001')
+    """
+
+    __slots__ = ("cols_below", "full", "h", "rows_below", "w")
+
+    def __init__(self, h: int, w: int) -> None:
+        self.h, self.w = h, w
+        self.full = (1 << (w * h)) - 1
+        rep = self.full // ((1 << w) - 1)  # bit w r of every row r
+        self.cols_below = tuple(((1 << c) - 1) * rep for c in range(w + 1))
+        self.rows_below = tuple((1 << (w * r)) - 1 for r in range(h + 1))
+
+    def rect(self, r0: int, r1: int, c0: int, c1: int) -> int:
+        """The pixels of rows ``[r0, r1)`` and columns ``[c0, c1)`` (inside the map tile)."""
+        return ((self.cols_below[c1] ^ self.cols_below[c0])
+                & (self.rows_below[r1] ^ self.rows_below[r0]))
+
+
+@functools.lru_cache(maxsize=8)
+def grid_bits(h: int, w: int) -> GridBits:
+    """The :class:`GridBits` of an ``h x w`` map tile (made once: 2 MB for 256 x 256)."""
+    return GridBits(h, w)
+
+
+def to_bits(a: BoolArray, r0: int, c0: int, w: int) -> int:
+    """The bitset (:class:`GridBits`) of the boolean array ``a`` placed with its first cell at
+    pixel ``(r0, c0)`` of a map tile ``w`` pixels wide: bit ``w (r0 + i) + c0 + j`` is
+    ``a[i, j]`` (``c0 + a.shape[1] <= w``).
+
+    Examples
+    --------
+    >>> bin(to_bits(np.array([[True, False], [True, True]]), 1, 1, 3))
+    '0b110010000'
+    """
+    hh, ww = a.shape
+    if c0 == 0 and ww == w:
+        buf = a
+    else:
+        buf = np.zeros((hh, w), dtype=bool)
+        buf[:, c0: c0 + ww] = a
+    return int.from_bytes(np.packbits(buf, bitorder="little").tobytes(), "little") << (w * r0)
+
+
+def from_bits(bits: int, h: int, w: int) -> BoolArray:
+    """The ``h x w`` boolean array of a bitset (:func:`to_bits` inverted).
+
+    Examples
+    --------
+    >>> from_bits(0b110010000, 3, 3).astype(int).tolist()
+    [[0, 0, 0], [0, 1, 0], [0, 1, 1]]
+    """
+    raw = np.frombuffer(bits.to_bytes((w * h + 7) // 8, "little"), dtype=np.uint8)
+    out: BoolArray = np.unpackbits(raw, count=w * h, bitorder="little").view(bool).reshape(h, w)
+    return out
+
+
+def has_block_bits(new: int, k: int, g: GridBits) -> bool:
+    """:func:`has_block` of a whole map tile given as a bitset (:class:`GridBits`), pixels
+    beyond all four edges counting as set: whether ``E_k(N)`` is non-empty, ``E_k`` the
+    erosion by a ``k x k`` square with ``b = k // 2`` pixels before and ``a = k - 1 - b`` after
+    each axis (``scipy.ndimage.binary_erosion(N, ones((k, k)), border_value=1)``).
+
+    The erosion is separable: ``E_k(N) = V(H(N))`` with ``H(N)(r, c) = AND_{d=-b..a}
+    N(r, c + d)`` and ``V`` the same along the columns.  ``N(r, c + d)`` for all ``(r, c)`` is
+    ``N`` shifted right by ``d`` bits (``d > 0``; left for ``d < 0``), except where ``c + d``
+    falls beyond the tile's edge: there the shift brings in a pixel of the next (previous) row,
+    and the OR with the columns ``c >= w - d`` (``c < -d``) sets it, as the border is set.
+    Vertically the shift is by ``w d`` bits and the edge rows are set likewise.  Bits the left
+    shifts carry beyond the tile are cleared by the AND with ``N``.
+
+    Examples
+    --------
+    >>> g = grid_bits(5, 5)
+    >>> a = np.zeros((5, 5), bool); a[1:4, 1:4] = True
+    >>> has_block_bits(to_bits(a, 0, 0, 5), 3, g), has_block_bits(to_bits(a, 0, 0, 5), 4, g)
+    (True, False)
+    >>> has_block_bits(to_bits(a[1:4, 1:3], 0, 0, 5), 3, g)   # 3 x 2 at the left edge
+    True
+    """
+    if k <= 1:
+        return new != 0
+    w, h, full = g.w, g.h, g.full
+    before, after = k // 2, k - 1 - k // 2
+    cols, rows = g.cols_below, g.rows_below
+    r = new
+    for d in range(1, after + 1):
+        r &= (new >> d) | (full ^ cols[max(0, w - d)])
+    for d in range(1, before + 1):
+        r &= (new << d) | cols[min(d, w)]
+    if not r:
+        return False
+    v = r
+    for d in range(1, after + 1):
+        v &= (r >> (w * d)) | (full ^ rows[max(0, h - d)])
+    for d in range(1, before + 1):
+        v &= (r << (w * d)) | rows[min(d, h)]
+    return v != 0
+
+
 class CoverageCuller:
     """Decides, for one map tile, which candidate mosaic tiles to draw.
 
@@ -298,12 +416,14 @@ class CoverageCuller:
     add anything (its window is already covered), so that its mask need not even be loaded.
 
     The decisions are exactly those of the reference ``adds_coverage(window.sample(M), C)``
-    on the tile's :func:`window` (tests/overlay/test_exact.py checks it); the work is
-    arranged for few numpy calls, which is what a plan's cost is made of: sampling indices
-    computed once per placement axis (tiles of one mosaic in one row or column share them),
-    a view instead of a copy when the map and the tile have the same resolution, the
-    coverage test on the window before any mask is unpacked, and no padding for the
-    erosion (:func:`has_block`).
+    on the tile's :func:`window` (tests/overlay/test_exact.py checks it).  The work is done
+    on bitsets of the whole map tile (:class:`GridBits`): the pixels not covered yet ``F``,
+    a tile's sampled mask ``X`` (restricted to its window), its new pixels ``N = X & F``, the
+    erosion test :func:`has_block_bits`, and ``F ^= F & S`` for a drawn tile's sure mask
+    ``S``: a few big-integer operations per candidate instead of some fifteen numpy calls.
+    :meth:`feed_masks` takes a mosaic's masks (:class:`~.cache.MosaicMasks`), whose bitsets
+    per tile and sampling it keeps, so a tile at one map pixel per cell (or per two) is placed
+    with one shift; sampling indices are computed once per placement axis.
 
     Examples
     --------
@@ -318,93 +438,131 @@ class CoverageCuller:
     def __init__(self, shape: tuple[int, int] = (256, 256), erosion: int = 3) -> None:
         self.shape = shape
         self.erosion = int(erosion)
-        self.covered: BoolArray = np.zeros(shape, dtype=bool)
-        self._n_covered = 0
-        self._size = shape[0] * shape[1]
+        self._g = grid_bits(shape[0], shape[1])
+        self._free = self._g.full
+        """The pixels not covered yet, as a bitset."""
         self._axes: dict[tuple[int, float, float, int], tuple[int, int, Cells]] = {}
+        self._spans: dict[tuple[float, float, int], tuple[int, int, int]] = {}
+
+    @property
+    def covered(self) -> BoolArray:
+        """The coverage ``C`` drawn so far, as an array of the map tile's shape."""
+        return ~from_bits(self._free, *self.shape)
 
     @property
     def is_done(self) -> bool:
-        return self._n_covered >= self._size
+        return self._free == 0
+
+    def _span(self, offset: float, size: float, axis: int) -> tuple[int, int, int]:
+        """The map pixels ``[j0, j1)`` along ``axis`` (0: rows) whose centres a tile at
+        ``offset`` and of side ``size`` covers, and the bitset of those rows (columns), 0
+        when there are none.  Kept per ``(offset, size, axis)`` for this map tile."""
+        key = (offset, size, axis)
+        got = self._spans.get(key)
+        if got is not None:
+            return got
+        length = self.shape[axis]
+        j0 = max(0, math.ceil(offset - 0.5 - 1e-9))
+        j1 = min(length, math.ceil(offset + size - 0.5 - 1e-9))
+        below = self._g.rows_below if axis == 0 else self._g.cols_below
+        out = self._spans[key] = (j0, j1, below[j1] ^ below[j0] if j0 < j1 else 0)
+        return out
 
     def hidden(self, placement: Placement) -> bool:
         """Whether a tile at ``placement`` certainly adds nothing: the map tile is
         done, the tile lies outside it, or every map pixel of its window is covered already
         (then ``M \\ C`` is empty whatever its mask ``M``)."""
-        if self._n_covered >= self._size:
+        return self.hidden_at(placement.row, placement.col, placement.size)
+
+    def hidden_at(self, row: float, col: float, size: float) -> bool:
+        """:meth:`hidden` of ``Placement(col, row, size)``."""
+        free = self._free
+        if not free:
             return True
-        h, w = self.shape
-        j0 = max(0, math.ceil(placement.row - 0.5 - 1e-9))
-        j1 = min(h, math.ceil(placement.row + placement.size - 0.5 - 1e-9))
-        i0 = max(0, math.ceil(placement.col - 0.5 - 1e-9))
-        i1 = min(w, math.ceil(placement.col + placement.size - 0.5 - 1e-9))
-        if j1 <= j0 or i1 <= i0:
-            return True
-        # fewer pixels covered in all than the window has: it cannot be covered (no numpy)
-        if (j1 - j0) * (i1 - i0) > self._n_covered:
-            return False
-        return bool(self.covered[j0:j1, i0:i1].all())
+        return not free & self._span(row, size, 0)[2] & self._span(col, size, 1)[2]
+
+    span = _span
+
+    def uncovered(self, rect: int) -> bool:
+        """Whether any pixel of the bitset ``rect`` is not covered yet: :meth:`hidden` is
+        ``not uncovered(span(row, size, 0)[2] & span(col, size, 1)[2])``."""
+        return bool(self._free & rect)
 
     def feed(self, tile_mask: BoolArray, placement: Placement,
              sure: BoolArray | None = None) -> bool:
         """Whether to draw a tile whose data mask is ``tile_mask`` (an upper bound when masks
         are coarse) placed at ``placement``; ``sure`` (default ``tile_mask``) is the part it
         certainly covers, added to the coverage when the tile is drawn."""
-        if self._n_covered >= self._size:
+        if not self._free:
             return False
         n = tile_mask.shape[0]
         r0, r1, rows = self._sampler(n, placement.row, placement.size, self.shape[0])
         c0, c1, cols = self._sampler(n, placement.col, placement.size, self.shape[1])
         if r1 <= r0 or c1 <= c0:
             return False
-        return self._decide(tile_mask, None if sure is tile_mask else sure, rows, cols,
-                            r0, r1, c0, c1)
+        w = self.shape[1]
 
-    def feed_packed(self, n: int, may: np.ndarray, sure: np.ndarray | None,
-                    placement: Placement) -> bool:
-        """:meth:`feed` for masks packed as ``np.packbits(mask.ravel())`` (``n x n`` cells;
-        ``sure`` None: the same as ``may``), unpacking only the rows the window reads, and
-        ``sure`` only when the tile is drawn."""
-        if self._n_covered >= self._size:
+        def bits(a: BoolArray) -> int:
+            a = a[rows] if isinstance(rows, slice) else np.take(a, rows, axis=0)
+            a = a[:, cols] if isinstance(cols, slice) else np.take(a, cols, axis=1)
+            return to_bits(a, r0, c0, w)
+
+        s = None if sure is None or sure is tile_mask else sure
+        return self._decide(bits(tile_mask), None if s is None else (lambda: bits(s)))
+
+    def feed_masks(self, masks: MaskBits, i: int, placement: Placement) -> bool:
+        """:meth:`feed` for tile ``i`` of a mosaic's masks (:class:`~.cache.MosaicMasks`):
+        when its window reads the cells of a slice (step 1 or 2) on both axes, the mask's
+        bitset for that sampling (:meth:`~.cache.MosaicMasks.bits`, made once) shifted into
+        place; otherwise the unpacked masks through :meth:`feed`."""
+        return self.feed_masks_at(masks, i, placement.row, placement.col, placement.size)
+
+    def feed_masks_at(self, masks: MaskBits, i: int, row: float, col: float, size: float,
+                      rect: int | None = None) -> bool:
+        """:meth:`feed_masks` at ``Placement(col, row, size)`` (``rect``: the bitset of its
+        window, ``span(row, size, 0)[2] & span(col, size, 1)[2]``, when known)."""
+        if not self._free:
             return False
-        r0, r1, rows = self._sampler(n, placement.row, placement.size, self.shape[0])
-        c0, c1, cols = self._sampler(n, placement.col, placement.size, self.shape[1])
+        n = masks.cells
+        r0, r1, rows = self._sampler(n, row, size, self.shape[0])
+        c0, c1, cols = self._sampler(n, col, size, self.shape[1])
         if r1 <= r0 or c1 <= c0:
             return False
-        lo, hi, local = 0, n, rows
-        if isinstance(rows, slice) and n % 8 == 0:
-            lo, hi = rows.start, rows.stop
-            local = slice(0, hi - lo, rows.step)
-        b = n // 8 if n % 8 == 0 else 0
+        if isinstance(rows, slice) and isinstance(cols, slice) \
+                and (rows.step or 1) == (cols.step or 1):
+            s = rows.step or 1
+            w = self.shape[1]
+            pr, pc = int(rows.start) % s, int(cols.start) % s
+            a = masks.bits(i, False, s, pr, pc, w)
+            if a is not None:
+                # cell rows.start of the mask is row rows.start // s of the sampled bitset
+                t = w * (r0 - int(rows.start) // s) + c0 - int(cols.start) // s
+                win = (self._span(row, size, 0)[2] & self._span(col, size, 1)[2]
+                       if rect is None else rect)
 
-        def unpack(p: np.ndarray) -> BoolArray:
-            bits = np.unpackbits(p[lo * b: hi * b]) if b else np.unpackbits(p, count=n * n)
-            out: BoolArray = bits.view(bool).reshape(hi - lo, n)
-            return out
+                def place(b: int) -> int:
+                    return (b << t if t >= 0 else b >> -t) & win
 
-        return self._decide(unpack(may), None if sure is None else (lambda: unpack(sure)),
-                            local, cols, r0, r1, c0, c1)
+                sure = (None if not masks.differs(i) else
+                        (lambda: place(masks.bits(i, True, s, pr, pc, w) or 0)))
+                return self._decide(place(a), sure)
+        may, sure_mask = masks.unpacked(i)
+        return self.feed(may, Placement(col, row, size), sure_mask)
 
-    def _decide(self, may: BoolArray, sure: BoolArray | Callable[[], BoolArray] | None,
-                rows: Cells, cols: Cells, r0: int, r1: int, c0: int, c1: int) -> bool:
-        """The decision on map window ``[r0, r1) x [c0, c1)`` reading cells ``rows, cols``
-        of the masks (``sure`` None: as ``may``; a callable: made when needed)."""
-        cov = self.covered[r0:r1, c0:c1]
-        new = _new_pixels(may, rows, cols, cov)
-        if not new.any():
+    def _decide(self, x: int, sure: Callable[[], int] | None) -> bool:
+        """The decision on a tile whose sampled mask, placed in the map tile and restricted to
+        its window, is the bitset ``x`` (``sure``: its sure mask likewise, made when needed;
+        None: as ``x``)."""
+        free = self._free
+        new = x & free
+        if not new:
             return False
-        if self.erosion > 1:
-            # Only the window can hold new pixels; beyond it lie unset map pixels, except past
-            # the map tile's own edges, which count as set (see adds_coverage).
-            edges = (r0 == 0, r1 == self.shape[0], c0 == 0, c1 == self.shape[1])
-            if not has_block(new, self.erosion, edges):
-                return False
-        if sure is not None:
-            add = _new_pixels(sure() if callable(sure) else sure, rows, cols, cov)
-        else:
-            add = new
-        self._n_covered += int(np.count_nonzero(add))
-        cov |= add
+        # Only the window can hold new pixels; beyond it lie unset map pixels, except past
+        # the map tile's own edges, which count as set (see adds_coverage).
+        if self.erosion > 1 and not has_block_bits(new, self.erosion, self._g):
+            return False
+        add = new if sure is None else sure()
+        self._free = free ^ (free & add)
         return True
 
     def _sampler(self, n: int, offset: float, size: float, length: int
@@ -429,14 +587,19 @@ class CoverageCuller:
         return out
 
 
-def _new_pixels(a: BoolArray, rows: Cells, cols: Cells, cov: BoolArray) -> BoolArray:
-    """``a[rows][:, cols] & ~cov``, a new array: the pixels a tile mask ``a`` sampled
-    nearest-neighbour (:class:`Window`) sets that the coverage ``cov`` does not."""
-    a = a[rows] if isinstance(rows, slice) else np.take(a, rows, axis=0)
-    if isinstance(cols, slice):
-        return np.greater(a[:, cols], cov)
-    t = np.take(a, cols, axis=1)
-    return np.greater(t, cov, out=t)
+class MaskBits(Protocol):
+    """What :meth:`CoverageCuller.feed_masks` needs of a mosaic's masks
+    (:class:`~.cache.MosaicMasks`)."""
+
+    @property
+    def cells(self) -> int: ...
+
+    def bits(self, i: int, sure: bool, step: int, row_phase: int, col_phase: int,
+             width: int) -> int | None: ...
+
+    def differs(self, i: int) -> bool: ...
+
+    def unpacked(self, i: int) -> tuple[BoolArray, BoolArray]: ...
 
 
 def composite(view: np.ndarray, tile: np.ndarray, placement: Placement) -> None:

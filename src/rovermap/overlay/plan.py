@@ -11,16 +11,18 @@ and a client draws exactly those.
 
 from __future__ import annotations
 
+import asyncio
 import json
 import math
 import os
 import threading
 import weakref
 from collections import OrderedDict
-from collections.abc import Hashable, Mapping, Sequence
+from collections.abc import Callable, Hashable, Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol, TypeVar
 
 import numpy as np
 
@@ -41,15 +43,17 @@ from .index import (
 if TYPE_CHECKING:
     from ..project import Project
 
+T = TypeVar("T")
 PlanEntry = tuple[int, int, int, int]
 """A mosaic tile to draw: (point, mz, mx, my)."""
 
 DEFAULT_GRID = MapGrid()
 DEFAULT_EROSION = 3
 WITHOUT_CACHE = 4096
-PLANS_AT_ONCE = max(1, int(os.environ.get("ROVERMAP_OVERLAY_PLANS_AT_ONCE", "1") or 1))
-"""Uncached plans computed at the same time by one :class:`Overlay` (:meth:`Overlay.plan`)."""
 """Plans kept for the location being dragged (:meth:`Overlay.plan` ``without``)."""
+PLANS_AT_ONCE = max(1, int(os.environ.get("ROVERMAP_OVERLAY_PLANS_AT_ONCE", "1") or 1))
+"""Uncached plans computed at the same time by one :class:`Overlay` (:meth:`Overlay.plan`),
+and the threads of :meth:`Overlay.run`."""
 
 
 class MaskSource(Protocol):
@@ -99,19 +103,7 @@ def plan_tile(index: MosaicIndex, masks: MaskSource, map_tile_bounds: Bounds,
     [(1, 0, 0, 0), (2, 0, 0, 0), (3, 0, 0, 0)]
     """
     st = stats if stats is not None else PlanStats()
-    if cull:
-        # mosaic_tile_range, inlined (the same operations on the same floats)
-        bx0, by0, bx1, by1 = map_tile_bounds
-        levels = []
-        for m in index.query(map_tile_bounds):
-            mz, s, x0, y1, nx, ny = m.level(map_resolution, z_choice)
-            r = (max(0, math.floor((bx0 - x0) / s + _EPS)),
-                 min(nx - 1, math.ceil((bx1 - x0) / s - _EPS) - 1),
-                 max(0, math.floor((y1 - by1) / s + _EPS)),
-                 min(ny - 1, math.ceil((y1 - by0) / s - _EPS) - 1))
-            st.candidates += max(0, r[1] - r[0] + 1) * max(0, r[3] - r[2] + 1)
-            levels.append((m, mz, s, x0, y1, r))
-    else:
+    if not cull:
         cands = list(candidate_tiles(index, map_tile_bounds, map_resolution, z_choice))
         st.candidates += len(cands)
         has = getattr(masks, "has_data", None) or (lambda *a: masks.tile(*a) is not None)
@@ -119,42 +111,63 @@ def plan_tile(index: MosaicIndex, masks: MaskSource, map_tile_bounds: Bounds,
         st.with_data += len(out)
         st.drawn += len(out)
         return out
+    bx0, by0, bx1, by1 = map_tile_bounds
+    hits = index.query(map_tile_bounds)
+
+    def tile_range(m: PlacedMosaic) -> tuple[int, float, float, float, int, int, int, int]:
+        """mosaic_tile_range, inlined (the same operations on the same floats)."""
+        mz, s, x0, y1, nx, ny = m.level(map_resolution, z_choice)
+        return (mz, s, x0, y1, max(0, math.floor((bx0 - x0) / s + _EPS)),
+                min(nx - 1, math.ceil((bx1 - x0) / s - _EPS) - 1),
+                max(0, math.floor((y1 - by1) / s + _EPS)),
+                min(ny - 1, math.ceil((y1 - by0) / s - _EPS) - 1))
+
+    if stats is not None:  # counted over all mosaics; the plan itself may stop early
+        for m in hits:
+            r = tile_range(m)
+            st.candidates += max(0, r[5] - r[4] + 1) * max(0, r[7] - r[6] + 1)
     culler = CoverageCuller((tile_size, tile_size), erosion)
     chosen: list[PlanEntry] = []
     for_mosaic = getattr(masks, "for_mosaic", None)
     mres = map_resolution
-    for m, mz, s, x0, y1, (mx0, mx1, my0, my1) in reversed(levels):
+    span, uncovered, feed_masks = culler.span, culler.uncovered, culler.feed_masks_at
+    for m in reversed(hits):
         if culler.is_done:
             st.done_early = True
             break
-        # mosaic_tile_bounds and placement_for, inlined likewise
+        mz, s, x0, y1, mx0, mx1, my0, my1 = tile_range(m)
+        # mosaic_tile_bounds and placement_for, inlined likewise: per column (mx, col, size,
+        # its pixel columns) and per row, from the same operations on the same floats
+        cols = []
+        for mx in range(mx1, mx0 - 1, -1):
+            tx0 = round(x0 + mx * s, 9)
+            col = (tx0 - bx0) / mres
+            size = (round(x0 + (mx + 1) * s, 9) - tx0) / mres
+            cols.append((mx, col, size, span(col, size, 1)[2]))
         got: Any = None  # this mosaic's masks, loaded at its first tile that is not hidden
         for my in range(my1, my0 - 1, -1):
-            ty1 = round(y1 - my * s, 9)
-            row = (by1 - ty1) / mres
-            for mx in range(mx1, mx0 - 1, -1):
+            row = (by1 - round(y1 - my * s, 9)) / mres
+            for mx, col, size, cs in cols:
                 if culler.is_done:
                     st.done_early = True
                     break
-                tx0 = round(x0 + mx * s, 9)
-                pl = Placement((tx0 - bx0) / mres, row, (round(x0 + (mx + 1) * s, 9) - tx0)
-                               / mres)
-                if culler.hidden(pl):
-                    continue
+                rect = span(row, size, 0)[2] & cs
+                if not uncovered(rect):
+                    continue  # culler.hidden: outside the map tile, or its window covered
                 if for_mosaic is None:
                     t = masks.tile(m, mz, mx, my)
                     if t is None:
                         continue
                     st.fed += 1
-                    drawn = culler.feed(t[0], pl, t[1])
+                    drawn = culler.feed(t[0], Placement(col, row, size), t[1])
                 else:
                     if got is None:
                         got = for_mosaic(m) or False
-                    pk = got.packed(mz, mx, my) if got else None
-                    if pk is None:
+                    i = got.rows.get((mz, mx, my), -1) if got else -1
+                    if i < 0:
                         continue
                     st.fed += 1
-                    drawn = culler.feed_packed(got.cells, pk[0], pk[1], pl)
+                    drawn = feed_masks(got, i, row, col, size, rect)
                 if drawn:
                     chosen.append((m.point, mz, mx, my))
     chosen.reverse()
@@ -200,6 +213,7 @@ class Overlay:
     :meth:`update` takes the current mosaics (placed at their current positions) and
     invalidates exactly the cached plans they affect; :meth:`plan` answers one map tile.
     Thread-safe: one lock guards the index and the caches; plans are computed outside it.
+    A server answers its plan requests in the overlay's own thread (:meth:`run`).
     """
 
     def __init__(self, tiles_dir: Path | None = None, *, grid: MapGrid = DEFAULT_GRID,
@@ -224,6 +238,7 @@ class Overlay:
         # (benchmarks/team.py, cold plans).
         self._compute = threading.Semaphore(PLANS_AT_ONCE)
         self._urls: dict[tuple[str, int], str] = {}
+        self._executor: ThreadPoolExecutor | None = None
         self._fast: tuple[Any, Hashable] | None = None
         self._rows: list[dict[str, Any]] | None = None
         # (point, the index it was derived from, the index without it, its plans)
@@ -312,6 +327,26 @@ class Overlay:
                 self._computing.pop(flight, None)
             mine.done.set()
         return plan, False
+
+    async def run(self, fn: Callable[..., T], *args: Any) -> T:
+        """``fn(*args)`` (a request for a plan: reading the versions, :meth:`sync`,
+        :meth:`plan`, the JSON) in this overlay's own thread (:data:`PLANS_AT_ONCE` of them),
+        first come first served.
+
+        A server's pool of threads would take up to 40 requests at once, which then share one
+        interpreter lock: each thread letting it go (SQLite, numpy) waits up to a switch
+        interval to get it back, so every request of a cold pass finished late.  In one
+        thread they finish in the order they came, each as soon as its own work is done
+        (``benchmarks/team.py``, cold plans: p99 about 2.5x lower over 64 connections)."""
+        executor = self._executor
+        if executor is None:
+            with self._lock:
+                executor = self._executor
+                if executor is None:
+                    executor = self._executor = ThreadPoolExecutor(
+                        PLANS_AT_ONCE, thread_name_prefix="rovermap-overlay")
+                    weakref.finalize(self, executor.shutdown, wait=False)
+        return await asyncio.get_running_loop().run_in_executor(executor, fn, *args)
 
     def _without_state(self, point: int) -> tuple[int, MosaicIndex, MosaicIndex,
                                                   dict[tuple[int, int, int], Any]]:

@@ -570,7 +570,15 @@ async def mosaic_order(request: Request) -> JSONResponse:
     return JSONResponse({"ok": True, **_state(request).versions()})
 
 
-def overlay(request: Request) -> JSONResponse:
+async def overlay(request: Request) -> Response:
+    """``GET /api/overlay?z=&x=&y=[&without=]``: the overlay plan of one map tile
+    (:func:`rovermap.overlay.overlay_plan`), answered in the overlay's own thread, first come
+    first served (:meth:`rovermap.overlay.plan.Overlay.run`: a pool of threads sharing the
+    interpreter lock made 64 cold plans at once 1.5-2x slower at the p99), as msgspec JSON."""
+    return await _state(request).overlay().run(_overlay, request)
+
+
+def _overlay(request: Request) -> Response:
     z = schema.query_int(request.query_params.get("z"), "z")
     x = schema.query_int(request.query_params.get("x"), "x")
     y = schema.query_int(request.query_params.get("y"), "y")
@@ -586,10 +594,10 @@ def overlay(request: Request) -> JSONResponse:
         i: xy for i, xy in enumerate(pos.tolist()) if i not in rotated}
     from ..overlay import overlay_plan
 
-    return JSONResponse(overlay_plan(
+    return Response(msgspec.json.encode(overlay_plan(
         st.project, z, x, y, placed, without=without, service=st.overlay(),
         positions_key=(v["version"], v["traverse_version"]),
-        mosaics_version=v["mosaics_version"]))
+        mosaics_version=v["mosaics_version"])), media_type="application/json")
 
 
 # -- front end: src/rovermap/server/frontend.py (the built bundle, from the package) --------
