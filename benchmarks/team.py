@@ -24,8 +24,10 @@ demo site) answers ``GET /api/overlay`` for every map tile of ``benchmarks/overl
 sequence, each once, over 64 connections (target p99 < 200 ms, none over 1 s; issue 11
 measured p99 1.58 s and 24 over 2 s); and, on another fresh server, 8 browsers of 8
 connections each touring those tiles together (the same plans asked for at once are computed
-once).  Beside them, in the same run: the cold pass over one connection on a fresh server
-(what one plan costs alone; the reference of the ratios), the 64-connection pass with 64 plans
+once); and the 64-connection pass against `serve --workers 2` (what `rovermap serve` runs by
+default on 2 cores; each worker has its own masks and plans).  Beside them, in the same run:
+the cold pass over one connection on a fresh server (what one plan costs alone; the reference
+of the ratios), the 64-connection pass with 64 plans
 computed at once (``ROVERMAP_OVERLAY_PLANS_AT_ONCE=64``, the previous concurrency; the default
 computes one at a time, overlay/plan.py), with the masks preloaded at server start (a
 background warm-up, ``ROVERMAP_OVERLAY_PRELOAD=0`` turns it off: passes are run without it,
@@ -445,8 +447,9 @@ def cold_plans(args: argparse.Namespace) -> bool:
     rows: list[tuple[str, list[float]]] = []
     with tempfile.TemporaryDirectory(prefix="rovermap-plans-") as tmp:
         def fresh(label: str, env: dict[str, str], users: int = 1, n: int = conns,
-                  wait: float = 0.0, warm: bool = False) -> None:
-            with running_server(root, env=env, log=Path(tmp) / "s.log") as url:
+                  wait: float = 0.0, warm: bool = False, workers: int = 1) -> None:
+            with running_server(root, env=env, log=Path(tmp) / "s.log",
+                                workers=workers) as url:
                 time.sleep(wait)
                 rows.append((label, uvloop.run(plan_pass(url, tiles, n, users))))
                 if warm:
@@ -460,6 +463,10 @@ def cold_plans(args: argparse.Namespace) -> bool:
         fresh(f"cold, {conns} conns, after 3 s up", on, wait=3.0, warm=True)
         fresh(f"cold, 8 browsers x {conns // 8} conns", off, users=8)
         fresh(f"cold, 8 x {conns // 8}, after 3 s up", on, users=8, wait=3.0)
+        # the team deployment of the first part: two server processes (here `serve --workers
+        # 2`, one socket), each with its own masks and plans
+        fresh(f"cold, {conns} conns, 2 workers", on, workers=2)
+        fresh(f"cold, {conns} conns, 2 workers, 3 s up", on, wait=3.0, workers=2)
     serial = rows[0][1]
     for label, lat in rows:
         over = sum(1 for v in lat if v > PLANS_LIMIT_S)
