@@ -14,16 +14,20 @@ Generates (not timed) HiRISE-like inputs from a textured GeoTIFF (the texture of
 For every case it prints, in one run:
 
 * the reference: for a JP2, GDAL alone decoding it (``gdal_translate -of GTiff`` with
-  ``GDAL_NUM_THREADS=ALL_CPUS``; Debian's GDAL); for the IMG and the GeoTIFF, Debian's
-  ``vips dzsave`` of the GeoTIFF (libvips cannot read PDS3) with the same tiles;
+  ``GDAL_NUM_THREADS=ALL_CPUS``; Debian's GDAL); for the IMG and the GeoTIFF, plain
+  ``dzsave`` of the GeoTIFF (libvips cannot read PDS3) with the same tiles, by libvips 8.18
+  (pyvips-binary, the libvips rovermap runs; the target's reference) and by Debian's
+  ``vips dzsave`` CLI 8.14 (its ratio is printed too), both ``--suffix .jpg[Q=85]``;
 * ``rovermap basemap add --format jpeg`` in a fresh temporary project;
 * ``rio decode``: rasterio (rovermap's own GDAL) reading the whole image window by window and
   discarding it, the decode floor of the pipeline;
 * ratio rovermap / reference, peak memory (``ru_maxrss`` of each command, measured by
   ``/usr/bin/time``) and CPU utilisation (CPU seconds / wall seconds; 2.0 = both cores busy).
 
-Targets (issue 15): JP2 <= 1.1x GDAL-alone decode; GeoTIFF and IMG <= 1.0x ``vips dzsave``;
-peak memory < 512 MiB at 1 Gpx.
+Targets (issue 15): JP2 <= 1.1x GDAL-alone decode; GeoTIFF and IMG <= 1.0x ``vips dzsave``
+8.18; peak memory < 512 MiB at 1 Gpx.  With ``--direct`` the IMG/GeoTIFF cases also time
+libvips 8.18 ``dzsave`` asked for ``Q=85`` without a suffix (its direct JPEG path, the same tile
+bytes; what rovermap asks for), for information.
 
     .venv/bin/python benchmarks/jp2.py --quick            # 16 Mpx cases, a minute
     .venv/bin/python benchmarks/jp2.py                    # 100 Mpx JP2, 1000 Mpx IMG/GeoTIFF
@@ -213,6 +217,18 @@ with rasterio.Env(GDAL_NUM_THREADS="ALL_CPUS", GDAL_CACHEMAX=256):
 """
 
 
+PYVIPS_DZSAVE = """
+import sys, pyvips
+im = pyvips.Image.new_from_file(sys.argv[1], access="sequential")
+args = dict(layout="google", tile_size=256, overlap=0, depth="onetile", background=[0],
+            skip_blanks=-1, keep="none")
+if sys.argv[3] == "direct":
+    im.dzsave(sys.argv[2], Q=85, **args)
+else:
+    im.dzsave(sys.argv[2], suffix=".jpg[Q=85]", **args)
+"""
+
+
 def best(runs: list[Run]) -> Run:
     r = min(runs, key=lambda x: x.wall)
     return Run(r.wall, min(x.cpu for x in runs), max(x.rss for x in runs))
@@ -229,6 +245,8 @@ def main() -> None:
                     "img,tiff", help="comma-separated subset of the cases")
     ap.add_argument("--repeat", type=int, default=1, help="runs of each command (best kept)")
     ap.add_argument("--no-rio", action="store_true", help="skip the rasterio decode-alone runs")
+    ap.add_argument("--direct", action="store_true",
+                    help="also time libvips 8.18 dzsave's direct JPEG path (IMG/GeoTIFF)")
     ap.add_argument("--work", type=Path, default=None,
                     help="folder for the generated inputs, kept and reused (default: a "
                          "temporary folder, removed)")
@@ -250,6 +268,7 @@ def main() -> None:
           f"{vips_v}")
     print(f"cpus {os.cpu_count()}, load average {os.getloadavg()[0]:.1f}")
     rows: list[tuple[str, str, Run, Run, Run | None, int]] = []
+    extra_refs: dict[str, dict[str, Run]] = {}
     try:
         jw, jh = paper_shape(jmp)
         iw, ih = paper_shape(imp)
@@ -290,13 +309,27 @@ def main() -> None:
                     ref_label = "gdal_translate"
                 else:
                     out = work / "vips-out"
-                    ref_runs.append(run(
-                        ["vips", "dzsave", str(inputs["tiff"]), str(out), "--layout", "google",
-                         "--tile-size", "256", "--overlap", "0", "--depth", "onetile",
-                         "--suffix", ".jpg[Q=85]", "--strip", "--background", "0",
-                         "--skip-blanks", "-1"], "vips dzsave"))
+                    more = extra_refs.setdefault(c, {})
+                    for label, mode in [("vips 8.14 CLI", None), ("pyvips 8.18 direct", "direct")]:
+                        if mode == "direct" and not args.direct:
+                            continue
+                        if mode is None:
+                            cmd = ["vips", "dzsave", str(inputs["tiff"]), str(out), "--layout",
+                                   "google", "--tile-size", "256", "--overlap", "0", "--depth",
+                                   "onetile", "--suffix", ".jpg[Q=85]", "--strip",
+                                   "--background", "0", "--skip-blanks", "-1"]
+                        else:
+                            cmd = [sys.executable, "-c", PYVIPS_DZSAVE, str(inputs["tiff"]),
+                                   str(out), mode]
+                        r0 = run(cmd, label)
+                        shutil.rmtree(out, ignore_errors=True)
+                        prev = more.get(label)
+                        more[label] = r0 if prev is None or r0.wall < prev.wall else prev
+                    ref_runs.append(run([sys.executable, "-c", PYVIPS_DZSAVE,
+                                         str(inputs["tiff"]), str(out), "suffix"],
+                                        "pyvips dzsave"))
                     shutil.rmtree(out, ignore_errors=True)
-                    ref_label = "vips dzsave"
+                    ref_label = "dzsave 8.18"
                 proj = work / "project"
                 shutil.rmtree(proj, ignore_errors=True)
                 rm_runs.append(run([rovermap, "--data", str(proj), "basemap", "add",
@@ -306,7 +339,10 @@ def main() -> None:
                     rio_runs.append(run([sys.executable, "-c", RIO_DECODE, str(src)],
                                         "rio decode"))
                 r = rm_runs[-1]
-                print(f"  run {i + 1}: {ref_label} {ref_runs[-1].wall:.2f} s, rovermap "
+                more_s = "".join(f"{k} {v.wall:.2f} s, " for k, v in extra_refs.get(c, {}).items())
+                print(f"  run {i + 1} (load {os.getloadavg()[0]:.1f}): {more_s}"
+                      f"{ref_label} {ref_runs[-1].wall:.2f} s "
+                      f"(cpu {ref_runs[-1].cpu:.1f} s), rovermap "
                       f"{r.wall:.2f} s (cpu {r.cpu:.1f} s, {r.rss / 2**20:.0f} MiB)"
                       + (f", rio decode {rio_runs[-1].wall:.2f} s" if rio_runs else ""),
                       flush=True)
@@ -330,10 +366,14 @@ def main() -> None:
               f"{rm.rss / 2**20:>9.0f}{rm.wall / ref.wall:>6.2f}{rm.cpu / ref.cpu:>10.2f}"
               + (f"{rio.wall:>6.2f}{rio.cpu:>6.1f}" if rio else f"{'-':>12}")
               + f"{'<=' + str(target):>7} {flag}")
-    for c, _, _, rm, _, npx in rows:
+    for c, _, ref, rm, _, npx in rows:
         if c in ("img", "tiff"):
+            for k, v in extra_refs.get(c, {}).items():
+                print(f"{c}: {k} {v.wall:.2f} s (cpu {v.cpu:.1f} s, util {v.util:.2f}): "
+                      f"rovermap / it = {rm.wall / v.wall:.2f} wall, {rm.cpu / v.cpu:.2f} cpu")
             print(f"{c}: the paper's 7.89 Gpx map extrapolates to "
-                  f"{rm.wall * PAPER_PIXELS / npx:.0f} s (target < 150 s)")
+                  f"{rm.wall * PAPER_PIXELS / npx:.0f} s (target < 150 s; dzsave 8.18 "
+                  f"{ref.wall * PAPER_PIXELS / npx:.0f} s)")
 
 
 if __name__ == "__main__":

@@ -328,3 +328,29 @@ def test_kill9_of_navcam_add_leaks_nothing(tmp_path: Path, point: str) -> None:
         assert _everything(data) == _only("mosaic-9", m["info"]["build"])
     assert not [q for q in data.rglob("*") if is_temp_name(q.name)]
     assert recover(Project(data, recover=False), repair=False) == []
+
+
+def test_early_writeback_syncs_while_the_block_runs(tmp_path: Path,
+                                                    monkeypatch: pytest.MonkeyPatch) -> None:
+    import rovermap.build as build
+
+    calls: list[Path] = []
+
+    def fake(root: Path) -> bool:
+        calls.append(root)
+        return True
+
+    monkeypatch.setattr(build, "_syncfs", fake)
+    with build.early_writeback(tmp_path, every=0.01):
+        deadline = time.monotonic() + 5.0
+        while len(calls) < 2 and time.monotonic() < deadline:
+            time.sleep(0.01)
+    assert len(calls) >= 2 and set(calls) == {tmp_path}
+    time.sleep(0.05)
+    n = len(calls)
+    time.sleep(0.05)
+    assert len(calls) == n  # stopped with the block
+    (tmp_path / "gone").mkdir()
+    monkeypatch.setattr(build, "_syncfs", lambda root: False)  # no syncfs: the thread ends
+    with build.early_writeback(tmp_path / "gone", every=0.01):
+        time.sleep(0.03)

@@ -271,3 +271,91 @@ def test_mapped_trim_drops_pages_behind_and_keeps_the_data(tmp_path: Path) -> No
         assert after < before - 4096  # ~6 of the 8 MiB dropped
         assert np.array_equal(view, payload)  # read back from the page cache
         del view
+
+
+def _google_tiles(root: Path, ext: str) -> dict[str, bytes]:
+    """dzsave's google ``z/y/x.ext`` as ``z/x/y.ext`` -> bytes."""
+    out = {}
+    for p in root.rglob(f"*.{ext}"):
+        parts = p.relative_to(root).parts
+        if len(parts) == 3:
+            out[f"{parts[0]}/{Path(parts[2]).stem}/{parts[1]}.{ext}"] = p.read_bytes()
+    return out
+
+
+@pytest.mark.parametrize(("width", "height", "bands"),
+                         [(1001, 700, 1), (777, 1537, 2), (999, 301, 3), (513, 1029, 4)])
+def test_half_level_is_dzsaves_own_shrink(tmp_path: Path, width: int, height: int,
+                                          bands: int) -> None:
+    """The pyramid of :func:`half_level` of an image is dzsave's pyramid of the image below
+    its full-resolution level, pixel for pixel (odd sizes; random alpha: premultiplied)."""
+    import pyvips
+
+    from rovermap.pyramid.stream import half_level
+
+    a = np.random.default_rng(width).integers(0, 256, (height, width, bands), dtype=np.uint8)
+    a[:40, :90] = 0
+    im = pyvips.Image.new_from_array(a).copy(interpretation="srgb" if bands >= 3 else "b-w")
+    args = {"layout": "google", "tile_size": 256, "overlap": 0, "suffix": ".png",
+            "skip_blanks": -1, "background": [0] * bands, "depth": "onetile"}
+    im.dzsave(str(tmp_path / "ref"), **args)
+    half_level(im).dzsave(str(tmp_path / "half"), **args)
+    ref = {k: v for k, v in _tiles(tmp_path / "ref").items() if "/" in k}
+    half = {k: v for k, v in _tiles(tmp_path / "half").items() if "/" in k}
+    top = max(int(k.split("/")[0]) for k in ref)
+    below = {k: v for k, v in ref.items() if int(k.split("/")[0]) < top}
+    assert half.keys() == below.keys() and below
+    assert all(np.array_equal(half[k], below[k]) for k in below)
+
+
+@pytest.mark.parametrize(("fmt", "nodata"), [("jpeg", None), ("png", 0), ("webp", None)])
+def test_two_pipeline_build_is_plain_dzsave(tmp_path: Path, fmt: str,
+                                            nodata: int | None) -> None:
+    """A GeoTIFF's pyramid, cut as its full-resolution level beside the pyramid of the next
+    level in two pipelines, holds the very tile bytes of one plain ``dzsave``."""
+    import pyvips
+
+    a = _pixels("uint8")
+    if nodata is not None:
+        a[:40, :90] = 0
+    tif = _write(tmp_path / "src.tif", a, "GTiff", tiled=True, blockxsize=256, blockysize=256,
+                 **({"nodata": nodata} if nodata is not None else {}))
+    info = build_pyramid(tif, tmp_path / "out", PyramidOptions(fmt=fmt, progress=False))  # type: ignore[arg-type]
+    assert info["max_zoom"] == 2
+    im = pyvips.Image.new_from_file(str(tif))
+    if nodata is not None:
+        im = im.bandjoin((im == nodata).ifthenelse(0, 255).cast("uchar"))
+    suffix = {"jpeg": ".jpg[Q=85]", "png": ".png", "webp": ".webp[Q=80,effort=2]"}[fmt]
+    im.dzsave(str(tmp_path / "ref"), layout="google", tile_size=256, overlap=0,
+              depth="onetile", suffix=suffix, background=[0] * im.bands, skip_blanks=-1,
+              keep="none")
+    ext = info["ext"]
+    ref = _google_tiles(tmp_path / "ref", ext)
+    got = {str(p.relative_to(tmp_path / "out")): p.read_bytes()
+           for p in (tmp_path / "out").rglob(f"*.{ext}")}
+    assert got.keys() == ref.keys()
+    if fmt == "jpeg" or nodata is not None:  # opaque PNG/WebP edge tiles get an alpha band
+        assert got == ref
+    else:
+        edge = {k for k in ref if int(k.split("/")[1]) == max(
+            int(j.split("/")[1]) for j in ref if j.split("/")[0] == k.split("/")[0])
+            or int(Path(k).stem) == max(int(Path(j).stem) for j in ref
+                                        if j.split("/")[0] == k.split("/")[0])}
+        assert {k: v for k, v in got.items() if k not in edge} == \
+            {k: v for k, v in ref.items() if k not in edge}
+    assert not [p for p in (tmp_path / "out").iterdir() if p.name.startswith("_")]
+
+
+def test_mapped_trim_waits_for_the_slowest_pipeline(tmp_path: Path) -> None:
+    from rovermap.pyramid.stream import _MappedTrim
+
+    f = tmp_path / "raw.bin"
+    f.write_bytes(bytes(4 * 2**20))
+    trim = _MappedTrim(f, 0, 4 * 2**20, margin=0, step=2**20, parts=2)
+    trim.reached(0, 0.9)
+    assert trim.done == 0  # the second pipeline has not reported
+    trim.reached(1, 0.5)
+    assert trim.done == 2 * 2**20  # behind the slower one
+    trim.reached(0, 0.2)  # progress never goes back
+    trim.reached(1, 1.0)
+    assert trim.done == int(0.9 * 4 * 2**20)

@@ -57,6 +57,7 @@ __all__ = [
     "Leftover",
     "atomic_dir",
     "atomic_file",
+    "early_writeback",
     "is_temp_name",
     "leftovers",
     "parse_temp_name",
@@ -162,6 +163,33 @@ def _syncfs(root: Path) -> bool:
         return bool(fn(fd) == 0)
     finally:
         os.close(fd)
+
+
+@contextlib.contextmanager
+def early_writeback(root: Path, every: float = 1.0) -> Iterator[None]:
+    """While the block runs, start writing what is already written to disk: a background
+    thread calls ``syncfs`` on ``root``'s file system every ``every`` seconds.
+
+    A build's data are dirty in the page cache until :func:`_fsync_tree` at the end (this
+    machine's ``dirty_expire`` is minutes), so the final ``syncfs`` used to write them all,
+    and everything other processes had left dirty, after the build: seconds of wall time at a
+    gigapixel, many more beside a big writer.  Flushed while the build computes, the final
+    ``syncfs`` finds little left; durability is unchanged (that final call still makes the
+    build durable before it is published).  The thread costs no CPU to speak of; it is not
+    joined (an in-flight ``syncfs`` finishes on its own), and it stops at the first error.
+    """
+    stop = threading.Event()
+
+    def _run() -> None:
+        with contextlib.suppress(OSError):
+            while not stop.wait(every) and _syncfs(root):
+                pass
+
+    threading.Thread(target=_run, name="rovermap-writeback", daemon=True).start()
+    try:
+        yield
+    finally:
+        stop.set()
 
 
 def _fsync_tree(root: Path) -> None:

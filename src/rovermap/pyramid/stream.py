@@ -13,8 +13,14 @@ through a pipe into libvips' sequential PNG loader (:class:`_PngFeed`,
 :func:`stored_deflate`: one copy of the pixels), so the next windows decode while ``dzsave``
 cuts the current ones; memory is a few windows plus libvips' strip buffers, independent of the
 image height, and no temporary copy is written.  ``dzsave`` writes the pyramid in strips
-(``google`` layout, ``z/y/x``), renamed to ``z/x/y`` afterwards (:func:`_remap`, renames
-only), and the edge tiles of opaque images get an alpha band (:func:`_clear_padding`).
+(``google`` layout, ``z/y/x``; JPEG tiles by its direct encoder, :func:`_dzsave_args`),
+renamed to ``z/x/y`` afterwards (:func:`_remap`, renames only), and the edge tiles of opaque
+images get an alpha band (:func:`_clear_padding`).  A source libvips reads itself is cut by
+two pipelines side by side (:func:`_cuts`): its full-resolution level alone, and the pyramid
+of :func:`half_level` of a second read of it (dzsave's own 2 x 2 shrink, exactly), so both
+cores are busy and dzsave's ``tile * 2**Z`` google canvas is never shrunk at full resolution;
+the tiles are those of one ``dzsave``.  The build's files are flushed to disk while it runs
+(:func:`rovermap.build.early_writeback`).
 :func:`_build_into` runs it all inside a temporary folder and returns the pyramid.json dict.
 """
 
@@ -46,7 +52,7 @@ import rasterio.windows
 from rasterio.enums import ColorInterp, MaskFlags
 from tqdm import tqdm
 
-from ..build import InterruptGuard
+from ..build import InterruptGuard, early_writeback
 from ..errors import DiskSpaceError, InputError, RovermapError
 from ..raster import colour_ramp, hillshade, percentile_limits, quiet_gdal, stretch_to_uint8
 from .openjpeg import open_strips, strip_rows
@@ -61,8 +67,8 @@ from .plan import (
 )
 from .render import DEM_NODATA, _copy_dem, _fill_ring
 
-__all__ = ["STRIP_BYTES", "dem_strips", "plan_windows", "png_header", "source_strips",
-           "stored_deflate"]
+__all__ = ["STRIP_BYTES", "dem_strips", "half_level", "plan_windows", "png_header",
+           "source_strips", "stored_deflate"]
 
 
 STRIP_BYTES = 16 * 2**20
@@ -556,18 +562,23 @@ class _MappedTrim:
     """Keep the resident pages of libvips' mapping of a raw file bounded.
 
     libvips maps a raw file whole (``rawload``); pages it has read stay resident (and count
-    as the process's memory) until unmapped.  :meth:`update` (the dzsave progress, 0..1)
-    drops the pages more than ``margin`` bytes behind the rows libvips has reached
-    (``madvise(MADV_DONTNEED)``: the mapping is read-only and file-backed, so a page touched
-    again is simply read back from the page cache).  dzsave's progress counts the pixels of
-    every pyramid level, so the rows read are ``min(1, fraction * ahead)`` of the image, with
-    ``ahead`` the pyramid's pixels over the full-resolution level's (about 4/3).
+    as the process's memory) until unmapped.  The pages more than ``margin`` bytes behind the
+    rows every pipeline reading the file has reached are dropped (``madvise(MADV_DONTNEED)``:
+    the mapping is read-only and file-backed, so a page touched again is simply read back
+    from the page cache).  :meth:`update` takes one pipeline's dzsave progress (0..1) of the
+    pixels of every pyramid level (the rows read are ``min(1, fraction * ahead)`` of the
+    image, ``ahead`` the pyramid's pixels over the full-resolution level's, about 4/3);
+    :meth:`reached` takes the fraction of the rows read by pipeline ``key`` of ``parts``
+    pipelines, and trims behind the slowest once all have reported.
     """
 
     def __init__(self, path: Path, offset: int, nbytes: int, ahead: float = 1.0,
-                 margin: int = 16 * 2**20, step: int = 16 * 2**20) -> None:
+                 margin: int = 16 * 2**20, step: int = 16 * 2**20, parts: int = 1) -> None:
         self.path, self.offset, self.nbytes = str(path.resolve()), offset, nbytes
         self.ahead, self.margin, self.step, self.done = ahead, margin, step, 0
+        self.parts = parts
+        self._reached: dict[int, float] = {}
+        self._lock = threading.Lock()
         self._maps: list[tuple[int, int, int]] | None = None
         self._madvise: Any = None
 
@@ -584,79 +595,104 @@ class _MappedTrim:
         return out
 
     def update(self, fraction: float) -> None:
-        upto = self.offset + int(min(1.0, fraction * self.ahead) * self.nbytes) - self.margin
-        if upto - self.done < self.step:
-            return
-        if self._maps is None:
-            self._maps = self._mappings()
-            try:
-                libc = ctypes.CDLL(None, use_errno=True)
-                self._madvise = libc.madvise
-                self._madvise.argtypes = [ctypes.c_void_p, ctypes.c_size_t, ctypes.c_int]
-            except (OSError, AttributeError):
-                self._maps = []
-        page = mmap.PAGESIZE
-        for start, end, foff in self._maps:
-            a = start + max(0, self.done - foff)
-            b = min(end, start + max(0, upto - foff))
-            a, b = a // page * page, b // page * page
-            if b > a:
-                self._madvise(a, b - a, 4)  # MADV_DONTNEED
-        self.done = upto
+        self._trim(min(1.0, fraction * self.ahead))
+
+    def reached(self, key: int, rows_fraction: float) -> None:
+        with self._lock:
+            self._reached[key] = max(self._reached.get(key, 0.0), rows_fraction)
+            if len(self._reached) < self.parts:
+                return
+            done = min(self._reached.values())
+        self._trim(min(1.0, done))
+
+    def _trim(self, read: float) -> None:
+        with self._lock:
+            upto = self.offset + int(read * self.nbytes) - self.margin
+            if upto - self.done < self.step:
+                return
+            if self._maps is None:
+                self._maps = self._mappings()
+                try:
+                    libc = ctypes.CDLL(None, use_errno=True)
+                    self._madvise = libc.madvise
+                    self._madvise.argtypes = [ctypes.c_void_p, ctypes.c_size_t, ctypes.c_int]
+                except (OSError, AttributeError):
+                    self._maps = []
+            page = mmap.PAGESIZE
+            for start, end, foff in self._maps:
+                a = start + max(0, self.done - foff)
+                b = min(end, start + max(0, upto - foff))
+                a, b = a // page * page, b // page * page
+                if b > a:
+                    self._madvise(a, b - a, 4)  # MADV_DONTNEED
+            self.done = upto
 
 
-def _vips_direct(src: Path, plan: _Plan, jpeg: bool = False
-                 ) -> tuple[pyvips.Image, dict[str, Any], _MappedTrim | None] | None:
+def _vips_direct(src: Path, plan: _Plan, jpeg: bool = False, copies: int = 1
+                 ) -> tuple[list[pyvips.Image], dict[str, Any], _MappedTrim | None] | None:
     """The source straight into libvips (8/16-bit GeoTIFF, or one-band PDS3 raw lines, in
-    the site grid), or None.  A raw PDS3 image is mapped by libvips (``rawload``), with a
-    :class:`_MappedTrim` to keep its resident pages bounded.  For ``jpeg`` tiles a nodata
-    value of 0 needs no alpha band (flattening on black gives the same pixels)."""
+    the site grid), or None: ``copies`` independent pipelines of the same pixels (each its own
+    sequential read of the file, so they can run side by side).  A raw PDS3 image is mapped by
+    libvips (``rawload``), with a :class:`_MappedTrim` to keep its resident pages bounded.
+    For ``jpeg`` tiles a nodata value of 0 needs no alpha band (flattening on black gives the
+    same pixels)."""
     ds = plan.ds
     dtype = ds.dtypes[plan.colour[0] - 1]
     if plan.warped or ds.driver not in ("GTiff", "PDS") or dtype not in ("uint8", "uint16"):
         return None
     if any(c == ColorInterp.palette for c in ds.colorinterp):
         return None
+    layout = None
+    if ds.driver == "PDS":
+        layout = _pds_raw_layout(src, ds)
+        if layout is None:
+            return None
     trim = None
-    try:
-        if ds.driver == "PDS":
-            layout = _pds_raw_layout(src, ds)
-            if layout is None:
-                return None
-            offset, vfmt, big = layout
-            im = pyvips.Image.rawload(str(src), ds.width, ds.height, 1, offset=offset,
-                                      format=vfmt, interpretation="b-w")
-            if big:
-                im = im.byteswap()
-            trim = _MappedTrim(src, offset, ds.width * ds.height * (1 if vfmt == "uchar" else 2))
-        else:
-            im = pyvips.Image.new_from_file(str(src), access="sequential", fail_on="error")
-    except pyvips.Error:
-        return None
-    if (im.width, im.height, im.bands) != (ds.width, ds.height, ds.count):
-        return None
     extra: dict[str, Any] = {}
-    if plan.colour == list(range(1, im.bands + 1)):
-        colour = im  # all bands are colour: no band extraction in the pipeline
-    else:
-        colour = im[plan.colour[0] - 1]
-        if len(plan.colour) > 1:
-            colour = colour.bandjoin([im[b - 1] for b in plan.colour[1:]])
-    alpha = im[plan.alpha - 1] if plan.alpha is not None else None
-    if ds.nodata is not None and alpha is None and not (jpeg and ds.nodata == 0):
-        nod = (colour == ds.nodata)
-        nod = nod.bandand() if nod.bands > 1 else nod
-        alpha = nod.ifthenelse(0, 255).cast("uchar")
-    if dtype == "uint16":
-        lo, hi = percentile_limits(ds, plan.colour)
-        scale = 255.0 / (hi - lo)
-        colour = ((colour - lo) * scale + 0.5).cast("uchar")
-        if alpha is not None and alpha.format != "uchar":
-            alpha = (alpha > 0).ifthenelse(255, 0).cast("uchar")
-        extra["stretch"] = [lo, hi]
-    interp = "srgb" if colour.bands == 3 else "b-w"
-    out = colour if alpha is None else colour.bandjoin(alpha)
-    return out.copy(interpretation=interp), extra, trim
+    limits: tuple[float, float] | None = None
+    out: list[pyvips.Image] = []
+    for k in range(copies):
+        try:
+            if layout is not None:
+                offset, vfmt, big = layout
+                im = pyvips.Image.rawload(str(src), ds.width, ds.height, 1, offset=offset,
+                                          format=vfmt, interpretation="b-w")
+                if big:
+                    im = im.byteswap()
+                if trim is None:
+                    trim = _MappedTrim(src, offset, ds.width * ds.height
+                                       * (1 if vfmt == "uchar" else 2), parts=copies)
+            else:  # libvips caches loads: a second sequential reader needs its own
+                im = pyvips.Image.new_from_file(str(src), access="sequential", fail_on="error",
+                                                **({"revalidate": True} if k else {}))
+        except pyvips.Error:
+            return None
+        if (im.width, im.height, im.bands) != (ds.width, ds.height, ds.count):
+            return None
+        if plan.colour == list(range(1, im.bands + 1)):
+            colour = im  # all bands are colour: no band extraction in the pipeline
+        else:
+            colour = im[plan.colour[0] - 1]
+            if len(plan.colour) > 1:
+                colour = colour.bandjoin([im[b - 1] for b in plan.colour[1:]])
+        alpha = im[plan.alpha - 1] if plan.alpha is not None else None
+        if ds.nodata is not None and alpha is None and not (jpeg and ds.nodata == 0):
+            nod = (colour == ds.nodata)
+            nod = nod.bandand() if nod.bands > 1 else nod
+            alpha = nod.ifthenelse(0, 255).cast("uchar")
+        if dtype == "uint16":
+            if limits is None:
+                limits = percentile_limits(ds, plan.colour)
+            lo, hi = limits
+            scale = 255.0 / (hi - lo)
+            colour = ((colour - lo) * scale + 0.5).cast("uchar")
+            if alpha is not None and alpha.format != "uchar":
+                alpha = (alpha > 0).ifthenelse(255, 0).cast("uchar")
+            extra["stretch"] = [lo, hi]
+        interp = "srgb" if colour.bands == 3 else "b-w"
+        res = colour if alpha is None else colour.bandjoin(alpha)
+        out.append(res.copy(interpretation=interp))
+    return out, extra, trim
 
 
 def _finish_bands(im: pyvips.Image, fmt: str) -> pyvips.Image:
@@ -704,55 +740,210 @@ def _clear_padding(root: Path, width: int, height: int, tile_size: int, zmax: in
             os.replace(tmp, f)
 
 
-def _dzsave(im: pyvips.Image, out: Path, fmt: str, quality: int | None, tile_size: int,
-            guard: InterruptGuard, desc: str, progress: bool,
-            on_progress: Callable[[float], None] | None,
-            on_fraction: Callable[[float], None] | None = None,
-            effort: int = WEBP_EFFORT) -> None:
+def half_level(im: pyvips.Image) -> pyvips.Image:
+    """The next pyramid level of 8-bit ``im`` exactly as ``dzsave`` (google layout, black
+    background) makes it from 2 x 2 blocks: without alpha their mean rounded half up
+    (``(a + b + c + d + 2) >> 2``); with an alpha band (the last of 2 or 4) premultiplied,
+    colour ``sum(v * alpha) // sum(alpha)`` (0 where all four are transparent) and alpha
+    ``sum(alpha) >> 2``.  An odd last column or row is averaged with the black (transparent)
+    canvas dzsave places the image on.  Float means of two are exact, and the quotient of
+    sums below 2**18 floors correctly in float, so the float chain is exact.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> a = np.array([[0, 1, 2], [1, 1, 255]], np.uint8)
+    >>> half_level(pyvips.Image.new_from_array(a).cast("uchar")).numpy().tolist()
+    [[1, 64]]
+    """
+    w, h = im.width, im.height
+    if w % 2 or h % 2:
+        im = im.embed(0, 0, w + w % 2, h + h % 2)
+    f = im.cast("float")
+    if not im.hasalpha():
+        return (f.shrinkh(2).shrinkv(2) + 0.5).cast("uchar")
+    n = im.bands - 1
+    alpha = f[n]
+    mean_alpha = alpha.shrinkh(2).shrinkv(2)
+    colour = (f[0] if n == 1 else f.extract_band(0, n=n)) * alpha
+    colour = colour.shrinkh(2).shrinkv(2) / mean_alpha  # x / 0 is 0 in libvips
+    return colour.cast("uchar").bandjoin(mean_alpha.cast("uchar")).copy(
+        interpretation=im.interpretation)
+
+
+def _canvas_rows(width: int, height: int, tile_size: int, one: bool) -> int:
+    """Rows of the canvas dzsave's google layout evaluates (its progress counts these):
+    the image's rows rounded up to whole tiles, times ``2**n`` for a pyramid of ``n``
+    levels below it (one tile at the top).
+
+    Examples
+    --------
+    >>> _canvas_rows(1000, 600, 256, True), _canvas_rows(1000, 600, 256, False)
+    (768, 1024)
+    """
+    if one:
+        return -(-height // tile_size) * tile_size
+    n = 0
+    while width > tile_size or height > tile_size:
+        width, height, n = (width + 1) // 2, (height + 1) // 2, n + 1
+    return -(-height // tile_size) * tile_size << n
+
+
+class _Cut:
+    """One dzsave pipeline of a build: ``im`` tiled into ``out`` to ``depth`` (``one``: that
+    level only; ``onetile``: its pyramid down to one tile), ``weight`` its share of the work,
+    ``on_rows`` told the fraction of the source rows it has read."""
+
+    def __init__(self, im: pyvips.Image, out: Path, depth: str, weight: float,
+                 on_rows: Callable[[float], None] | None = None) -> None:
+        self.im, self.out, self.depth, self.weight, self.on_rows = im, out, depth, weight, on_rows
+
+
+def _dzsave_args(fmt: str, quality: int | None, tile_size: int, bands: int, depth: str,
+                 effort: int) -> dict[str, Any]:
+    """dzsave's options: google layout, no overlap, black background, every tile written.
+
+    JPEG tiles are asked for by ``Q`` alone: libvips then encodes each tile straight from its
+    strip buffer (its "direct" JPEG path) instead of building an image and a ``jpegsave``
+    operation per tile, the same bytes as ``suffix=".jpg[Q=q]"`` at about 60 % of the CPU.
+    """
     ext, q0 = FORMATS[fmt]
     q = quality if quality is not None else q0
+    args: dict[str, Any] = {"layout": "google", "tile_size": tile_size, "overlap": 0,
+                            "depth": depth, "background": [0] * bands, "skip_blanks": -1,
+                            "keep": "none"}
+    if fmt == "jpeg" and q is not None:
+        args["Q"] = q
+        return args
     opts = [f"Q={q}"] if q is not None else []
     if fmt == "webp":
         opts.append(f"effort={effort}")
-    suffix = f".{ext}" + (f"[{','.join(opts)}]" if opts else "")
+    args["suffix"] = f".{ext}" + (f"[{','.join(opts)}]" if opts else "")
+    return args
+
+
+def _dzsave(cuts: list[_Cut], fmt: str, quality: int | None, tile_size: int,
+            guard: InterruptGuard, desc: str, progress: bool,
+            on_progress: Callable[[float], None] | None, effort: int = WEBP_EFFORT) -> None:
+    """Run the ``cuts`` side by side (the first in this thread, the others in threads of
+    their own; libvips runs without the GIL), so both cores are busy when one pipeline's
+    serial parts (its strip shrink, the tile queue) would leave one idle.  The progress bar
+    and ``on_progress`` follow the weighted progress of all, from this thread; Ctrl-C, an
+    error in a callback or a failed pipeline stops them all."""
     bar = tqdm(total=100, unit="%", desc=desc, disable=not progress, leave=False)
+    total = sum(c.weight for c in cuts) or 1.0
+    done = [0.0] * len(cuts)
+    errors: list[BaseException | None] = [None] * len(cuts)
+    stop = threading.Event()
     state = {"last": 0}
 
-    def _eval(image: pyvips.Image, prog: Any) -> None:
-        try:
-            pct = int(prog.percent)
-            if pct > state["last"]:
-                bar.update(pct - state["last"])
-                state["last"] = pct
-            if on_fraction is not None:
-                on_fraction(pct / 100.0)
-            if on_progress is not None:
-                on_progress(pct / 100.0)
-        except BaseException as exc:  # re-raised after the kill
-            guard.error = exc
-        if guard.interrupted or guard.error is not None:
-            image.set_kill(True)
+    def report() -> None:
+        frac = sum(d * c.weight for d, c in zip(done, cuts, strict=True)) / total
+        pct = int(100 * frac)
+        if pct > state["last"]:
+            bar.update(pct - state["last"])
+            state["last"] = pct
+        if on_progress is not None:
+            on_progress(frac)
 
-    im.set_progress(True)
-    im.signal_connect("eval", _eval)
+    def make_eval(i: int, cut: _Cut, rows: float) -> Callable[[pyvips.Image, Any], None]:
+        def _eval(image: pyvips.Image, prog: Any) -> None:
+            try:
+                done[i] = f = int(prog.percent) / 100.0
+                if cut.on_rows is not None:
+                    cut.on_rows(min(1.0, f * rows))
+                if i == 0:
+                    report()
+            except BaseException as exc:  # re-raised after the kill
+                guard.error = exc
+            if guard.interrupted or guard.error is not None or stop.is_set():
+                image.set_kill(True)
+        return _eval
+
+    def run(i: int) -> None:
+        cut = cuts[i]
+        try:
+            args = _dzsave_args(fmt, quality, tile_size, cut.im.bands, cut.depth, effort)
+            rows = _canvas_rows(cut.im.width, cut.im.height, tile_size,
+                                cut.depth == "one") / cut.im.height
+            cut.im.set_progress(True)
+            cut.im.signal_connect("eval", make_eval(i, cut, rows))
+            cut.im.dzsave(str(cut.out), **args)
+            done[i] = 1.0
+            if cut.on_rows is not None:
+                cut.on_rows(1.0)
+        except BaseException as exc:
+            errors[i] = exc
+            stop.set()
+
+    threads = [threading.Thread(target=run, args=(i,), name=f"rovermap-dzsave-{i}",
+                                daemon=True) for i in range(1, len(cuts))]
     try:
-        im.dzsave(str(out), layout="google", tile_size=tile_size, overlap=0, depth="onetile",
-                  suffix=suffix, background=[0] * im.bands, skip_blanks=-1, keep="none")
-    except pyvips.Error:
-        guard.reraise()
-        raise
+        for t in threads:
+            t.start()
+        run(0)
+        for t in threads:
+            while t.is_alive():  # a timeout keeps Ctrl-C deliverable to this thread
+                t.join(timeout=0.2)
+                if guard.interrupted:
+                    stop.set()
+        report()
     finally:
+        stop.set()
+        for t in threads:
+            t.join()
         bar.close()
     guard.reraise()
+    for exc in errors:
+        if isinstance(exc, pyvips.Error):
+            raise exc
+    for exc in errors:
+        if exc is not None:
+            raise exc
 
 
-def _remap(gdir: Path, out: Path, ext: str, zmax: int) -> None:
-    """Rename dzsave's ``z/y/x.ext`` (google layout) to ``z/x/y.ext``."""
-    levels = sorted(int(d.name) for d in os.scandir(gdir) if d.name.isdigit())
-    if levels != list(range(zmax + 1)):
-        raise RuntimeError(f"dzsave wrote levels {levels}, expected 0..{zmax}")
-    for z in levels:
-        zsrc, zdst = gdir / str(z), out / str(z)
+def _cuts(images: list[pyvips.Image], gdir: Path, tile_size: int,
+          trim: _MappedTrim | None) -> tuple[list[_Cut], list[tuple[Path, int]]]:
+    """The dzsave pipelines for ``images`` (1 or 2 copies of the same pixels) and, per
+    output folder, the zoom of its level 0.
+
+    With two copies and more than one level: the full-resolution level alone (``depth=one``:
+    dzsave's canvas is the image rounded up to whole tiles, not the ``tile * 2**Z`` square
+    of a google pyramid, so nothing outside the image is shrunk) beside the pyramid of the
+    next level (:func:`half_level`, exactly dzsave's own 2 x 2 shrink), the second in its own
+    thread: the same tiles as one ``dzsave``, both cores busy.
+    """
+    im = images[0]
+    zmax = max_zoom_for(im.width, im.height, tile_size)
+    if len(images) < 2 or zmax == 0:
+        if trim is not None:
+            trim.parts = 1
+        on_rows = (lambda f: trim.reached(0, f)) if trim is not None else None
+        return [_Cut(im, gdir / "a", "onetile", 1.0, on_rows)], [(gdir / "a", 0)]
+    tail = half_level(images[1])
+    full_px = im.width * im.height
+    tail_px = sum(math.prod(level_shape(im.width, im.height, zmax, z)) for z in range(zmax))
+    cuts = [_Cut(im, gdir / "full", "one", full_px,
+                 (lambda f: trim.reached(0, f)) if trim is not None else None),
+            _Cut(tail, gdir / "tail", "onetile", tail_px,
+                 (lambda f: trim.reached(1, f)) if trim is not None else None)]
+    return cuts, [(gdir / "full", zmax), (gdir / "tail", 0)]
+
+
+def _remap(outputs: list[tuple[Path, int]], out: Path, ext: str, zmax: int) -> None:
+    """Rename dzsave's ``z/y/x.ext`` (google layout) to ``z/x/y.ext``: each output folder's
+    level ``l`` is zoom ``l + base`` (``base``: the zoom of its level 0)."""
+    found: list[int] = []
+    plan: list[tuple[Path, int]] = []
+    for gdir, base in outputs:
+        for d in os.scandir(gdir):
+            if d.name.isdigit():
+                found.append(int(d.name) + base)
+                plan.append((Path(d.path), int(d.name) + base))
+    if sorted(found) != list(range(zmax + 1)):
+        raise RuntimeError(f"dzsave wrote levels {sorted(found)}, expected 0..{zmax}")
+    for zsrc, z in plan:
+        zdst = out / str(z)
         zdst.mkdir()
         made: set[str] = set()
         for ydir in os.scandir(zsrc):
@@ -763,7 +954,8 @@ def _remap(gdir: Path, out: Path, ext: str, zmax: int) -> None:
                     os.mkdir(zdst / x)
                     made.add(x)
                 os.rename(f.path, zdst / x / f"{y}.{ext}")
-    shutil.rmtree(gdir)
+    for gdir, _ in outputs:
+        shutil.rmtree(gdir)
     for extra in ("vips-properties.xml", "blank.png"):
         (out / extra).unlink(missing_ok=True)
 
@@ -791,6 +983,7 @@ def _build_into(src: Path, tmp: Path, plan: _Plan, opts: PyramidOptions,
     extra: dict[str, Any] = {}
     feed: _PngFeed | None = None
     trim: _MappedTrim | None = None
+    gdir = tmp / "_google"
     try:
         if kind == "dem":
             dem_path = dem_tmp if dem_tmp is not None else tmp / "_dem.tif"
@@ -799,30 +992,30 @@ def _build_into(src: Path, tmp: Path, plan: _Plan, opts: PyramidOptions,
             feed = _PngFeed(plan.width, plan.height, nb,
                             dem_strips(dem_path, dem_style, zmin, zmax, plan.resolution),
                             f"rendering {dem_style}", progress)
-            im = feed.image().copy(interpretation="srgb" if nb == 4 else "b-w")
+            images = [feed.image().copy(interpretation="srgb" if nb == 4 else "b-w")]
             extra["_dem"] = {"min": zmin, "max": zmax}
         else:
-            got = _vips_direct(src, plan, fmt == "jpeg")
+            got = _vips_direct(src, plan, fmt == "jpeg", copies=2)
             if got is None:
                 feed, im, extra = _stream_source(plan, src, progress, fmt == "jpeg")
+                images = [im]
             else:
-                im, extra, trim = got
-        im = _finish_bands(im, fmt)
-        im_bands = im.bands
+                images, extra, trim = got
+        images = [_finish_bands(im, fmt) for im in images]
+        im_bands = images[0].bands
         zmax = max_zoom_for(plan.width, plan.height, tile_size)
-        if trim is not None:  # dzsave's progress counts the pixels of every level
-            trim.ahead = sum(math.prod(level_shape(plan.width, plan.height, zmax, z))
-                             for z in range(zmax + 1)) / (plan.width * plan.height)
-        with InterruptGuard() as guard:
+        gdir.mkdir()
+        cuts, outputs = _cuts(images, gdir, tile_size, trim)
+        del images
+        with InterruptGuard() as guard, early_writeback(tmp):
             try:
-                _dzsave(im, tmp / "_google", fmt, quality, tile_size, guard,
-                        f"tiling {src.name}", progress, opts.on_progress,
-                        trim.update if trim is not None else None, effort)
+                _dzsave(cuts, fmt, quality, tile_size, guard, f"tiling {src.name}", progress,
+                        opts.on_progress, effort)
             except pyvips.Error:
                 if feed is not None:
                     feed.reraise()  # the reader's error (truncated file, ...) comes first
                 raise
-        del im
+        del cuts
     finally:
         if feed is not None:
             feed.close()
@@ -831,7 +1024,8 @@ def _build_into(src: Path, tmp: Path, plan: _Plan, opts: PyramidOptions,
     if kind == "dem" and dem_tmp is None:
         (tmp / "_dem.tif").unlink()
     ext = FORMATS[fmt][0]
-    _remap(tmp / "_google", tmp, ext, zmax)
+    _remap(outputs, tmp, ext, zmax)
+    shutil.rmtree(gdir)
     if fmt != "jpeg" and im_bands in (1, 3):
         _clear_padding(tmp, plan.width, plan.height, tile_size, zmax, fmt, quality, effort)
     if fmt == "jpeg":
