@@ -30,8 +30,9 @@ the cold pass over one connection on a fresh server (what one plan costs alone; 
 of the ratios), the 64-connection pass with 64 plans
 computed at once (``ROVERMAP_OVERLAY_PLANS_AT_ONCE=64``, the previous concurrency; the default
 computes one at a time, overlay/plan.py), with the masks preloaded at server start (a
-background warm-up, ``ROVERMAP_OVERLAY_PRELOAD=0`` turns it off: passes are run without it,
-with it from the start, and after the server has been up 3 s), the warm pass over 64, and,
+starting server waits up to 5 s for them before it accepts requests, then goes on loading in
+the background; ``ROVERMAP_OVERLAY_PRELOAD=0`` turns it off: passes are run without it, with
+it, and after the server has been up 3 s), the warm pass over 64, and,
 in this process, the CPU time of the 137 cold plans against the straightforward reference
 of tests/overlay/test_exact.py (same plans asserted).
 

@@ -115,7 +115,11 @@ def test_layer_visibility_opacity_order(map_page, api):
     mp = map_page
     before = _layers(api)
     assert len(before) >= 2, "the test project needs two tile layers"
-    # the map's own layers are listed only when they have something to show
+    # the map's own layers are listed only when they have something to show (the mosaics
+    # row once the mosaics are loaded: wait for it rather than race the page)
+    mp.page.wait_for_function(
+        "() => ['traverse', 'locations', 'mosaics', 'graticule'].every(id => "
+        "document.querySelector(`#layers li[data-layer='${id}']`))", timeout=10000)
     rows = mp.page.eval_on_selector_all("#layers li", "ls => ls.map(l => l.dataset.layer)")
     has_ref = api.get("/api/traverse").json().get("reference") is not None
     assert ("reference" in rows) is has_ref

@@ -6,7 +6,54 @@
  * message and refreshes: never a silent overwrite.
  */
 import * as api from './api/client.js';
+import * as fabric from './fabric.js';
 import { fromJson } from './traverse.js';
+
+/**
+ * The traverse after one correction event of the change stream, computed here with the fabric
+ * stretch (the same as the server's) instead of reloading the whole traverse: with a team
+ * editing, every page would otherwise fetch `/api/traverse` after every event.  Only for an
+ * event that follows exactly the version `data` shows (`prev`), and only a move without a
+ * heading or a reset; null for anything else (an undo, redo, restore, a heading: reload).
+ * @param {import('./traverse.js').TraverseData} data
+ * @param {Partial<import('./api/types.js').StreamVersions>} v
+ * @returns {import('./traverse.js').TraverseData | null}
+ */
+export function applyCorrection(data, v) {
+  const e = v.event;
+  if (!e || v.version === undefined || v.prev === undefined || v.prev !== data.version) {
+    return null;
+  }
+  const p = e.point;
+  const move = e.kind === 'move' && Array.isArray(e.to) && e.to.length === 2 &&
+    (e.heading_deg === null || e.heading_deg === undefined);
+  if (!(move || e.kind === 'reset') || typeof p !== 'number' || !(p >= 0 && p < data.n)) {
+    return null;
+  }
+  /** @type {Map<number, number[]>} */
+  const changed = new Map(data.anchors);
+  if (move) {
+    changed.set(p, [Number(e.to?.[0]), Number(e.to?.[1])]);
+  } else {
+    changed.delete(p);
+  }
+  const idx = Array.from(changed.keys()).sort((a, b) => a - b);
+  /** @type {Map<number, number[]>} */
+  const anchors = new Map();
+  const xy = new Float64Array(2 * idx.length);
+  idx.forEach((i, j) => {
+    const a = /** @type {number[]} */ (changed.get(i));
+    anchors.set(i, a);
+    xy[2 * j] = a[0];
+    xy[2 * j + 1] = a[1];
+  });
+  const rotations = new Map(data.rotations);
+  rotations.delete(p); // the anchor's move now carries no heading
+  return {
+    ...data, version: v.version, anchors, rotations,
+    corrected: fabric.stretch(data.reported, idx, xy),
+  };
+}
 
 /**
  * @typedef {Object} SyncOptions
@@ -40,6 +87,8 @@ export class Sync {
     this.held_ = false;
     /** Number of reloads done (tests). */
     this.reloads = 0;
+    /** Number of stream events applied here without a reload (tests). */
+    this.applied = 0;
     /** @type {Promise<unknown>} The edit queue. */
     this.queue_ = Promise.resolve();
   }
@@ -91,18 +140,35 @@ export class Sync {
 
   /** Subscribe to the change stream. */
   subscribe() {
-    this.stream = api.openStream((v) => {
-      const tv = v.traverse_version;
-      const reimported = tv !== undefined && this.traverseVersion >= 0 &&
-        tv !== this.traverseVersion;
-      if (tv !== undefined) {
-        this.traverseVersion = tv;
-      }
-      if (v.version > this.version || reimported) {
+    this.stream = api.openStream((v) => this.onEvent(v));
+  }
+
+  /**
+   * One change-stream event: apply a correction that follows the shown version here
+   * ({@link applyCorrection}), reload for anything else newer.
+   * @param {Partial<import('./api/types.js').StreamVersions>} v
+   */
+  onEvent(v) {
+    const tv = v.traverse_version;
+    const reimported = tv !== undefined && this.traverseVersion >= 0 &&
+      tv !== this.traverseVersion;
+    if (tv !== undefined) {
+      this.traverseVersion = tv;
+    }
+    if ((v.version !== undefined && v.version > this.version) || reimported) {
+      const data = this.view.data;
+      const next = !reimported && !this.hold && !this.reloading_ && data &&
+        data.version === this.version ? applyCorrection(data, v) : null;
+      if (next) {
+        this.version = next.version;
+        this.view.setData(next);
+        this.applied++;
+        this.onReload();
+      } else {
         this.reload();
       }
-      this.onStream(v);
-    });
+    }
+    this.onStream(v);
   }
 
   /**

@@ -394,13 +394,17 @@ def _notify(app: Starlette) -> None:
 
 Versions = dict[str, int]
 Change = tuple[str, Versions, Any]
-"""A stream item: ``("version", versions, None)`` or ``("correction", versions, event)``."""
+"""A stream item: ``("version", versions, None)`` or ``("correction", versions, {"prev":
+version before it, "event": the event})``."""
 _COUNTERS = ("version", "traverse_version", "mosaics_version", "layers_version",
              "proposals_version")
 POLL_SECONDS = 0.02
 """How often a server on SQLite re-reads the counters when nothing woke it (another process's
 commit, the CLI): one indexed read."""
 PG_POLL_SECONDS = 0.1
+PRELOAD_WAIT_SECONDS = 5.0
+"""How long a starting server waits for the mosaics' masks before it accepts requests (a few
+hundred milliseconds for a few hundred mosaics; the rest loads in the background)."""
 WARM_CONNECTIONS = 6
 """PostgreSQL connections a server opens at start, idle in the project's pool (about the
 worker threads a busy server keeps: asyncio's default executor has ``cpu + 4``)."""
@@ -428,10 +432,15 @@ def _changes(p: Project, last: Versions) -> tuple[Versions, list[Change]]:
     now = p.versions()
     out: list[Change] = []
     if now["version"] != last.get("version"):
-        for ev in corrections.events(p, after=last.get("version", 0)):
+        prev = last.get("version", 0)
+        for ev in corrections.events(p, after=prev):
             if ev.id > now["version"]:
                 break
-            out.append(("correction", {**now, "version": ev.id}, _event_json(ev)))
+            # ``prev``: the version this event follows, so that a page showing exactly that
+            # one can apply the event itself instead of reloading the traverse (web/src/sync.js)
+            out.append(("correction", {**now, "version": ev.id},
+                        {"prev": prev, "event": _event_json(ev)}))
+            prev = ev.id
     others = [k for k in _COUNTERS if k != "version"]
     if any(now[k] != last.get(k) for k in others) or (
             not out and now["version"] != last.get("version")):
@@ -440,8 +449,8 @@ def _changes(p: Project, last: Versions) -> tuple[Versions, list[Change]]:
 
 
 def _sse(change: Change) -> str:
-    kind, versions, event = change
-    data = versions if event is None else {**versions, "event": event}
+    kind, versions, extra = change
+    data = versions if extra is None else {**versions, **extra}
     return f"id: {_event_id(versions)}\nevent: {kind}\ndata: {json.dumps(data)}\n\n"
 
 
@@ -641,7 +650,11 @@ def create_app(settings: Settings) -> Any:
     @contextlib.asynccontextmanager
     async def lifespan(app: Starlette) -> AsyncIterator[None]:
         task = asyncio.create_task(_poller(app))
-        app.state.site.overlay().preload(project)  # masks in the background (overlay/plan.py)
+        # the mosaics' masks (overlay/plan.py): the first plans are answered from memory,
+        # not each from disk while the others wait; a big project goes on in the background
+        preload = app.state.site.overlay().preload(project)
+        if preload is not None:
+            await asyncio.to_thread(preload.join, PRELOAD_WAIT_SECONDS)
         # PostgreSQL connections opened before the first requests need them (db/postgres.py)
         warm = asyncio.create_task(asyncio.to_thread(project.warm, WARM_CONNECTIONS))
         stop = threading.Event()

@@ -89,6 +89,8 @@
  * @property {number} [layers_version]
  * @property {number} [proposals_version]
  * @property {CorrectionEvent} [event]  `correction` events.
+ * @property {number} [prev]  `correction` events: the version the event follows (a page
+ *   showing exactly that one may apply the event itself, `sync.applyCorrection`).
  */
 
 /**
