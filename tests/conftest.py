@@ -90,7 +90,7 @@ def running_server(data: Path, *, port: int | None = None, workers: int = 1,
             if proc.poll() is not None:
                 raise RuntimeError(f"server exited with {proc.returncode}:\n{log.read_text()}")
             try:
-                if httpx.get(f"{url}/api/site", timeout=1).status_code == 200:
+                if httpx.get(f"{url}/api/me", timeout=1).status_code == 200:  # public
                     break
             except httpx.HTTPError:
                 pass

@@ -104,8 +104,9 @@ CREATE TABLE IF NOT EXISTS mosaics (
 );
 """
 
-SCHEMA_VERSION = 2
-"""The schema this code writes (``PRAGMA user_version``); older databases are upgraded in place."""
+SCHEMA_VERSION = 3
+"""The schema this code writes (``PRAGMA user_version``; on PostgreSQL ``meta.schema_version``);
+older databases are upgraded in place."""
 
 MIGRATIONS: dict[int, str] = {
     # 1 -> 2: events name their heading and whether a localizer made them; localization
@@ -149,6 +150,12 @@ INSERT INTO mosaics_v2 SELECT point, layer_id, dem_path, info, draw_order FROM m
 DROP TABLE mosaics;
 ALTER TABLE mosaics_v2 RENAME TO mosaics;
 CREATE INDEX mosaics_layer ON mosaics (layer_id);
+""",
+    # 2 -> 3: failed logins, shared by every server of the project (the rate limit of
+    # rovermap.db.accounts holds across processes and hosts)
+    3: """
+CREATE TABLE login_failures (key TEXT NOT NULL, at REAL NOT NULL);
+CREATE INDEX login_failures_key ON login_failures (key, at);
 """,
 }
 
@@ -377,12 +384,18 @@ class Project:
             if not postgres.has_schema(db):
                 postgres.create_schema(db)
                 db.execute("INSERT INTO meta (key, value) VALUES ('schema_version', ?)",
-                           (str(SCHEMA_VERSION),))
+                           (str(postgres.VERSION),))
             v = self.schema_version
-            if v != SCHEMA_VERSION:
+            if v > SCHEMA_VERSION:
                 raise InputError(
-                    f"{self.db_url}: the database has schema version {v}, this rovermap "
-                    f"writes {SCHEMA_VERSION}; use the matching rovermap")
+                    f"{self.db_url}: the database has schema version {v}, newer than this "
+                    f"rovermap understands ({SCHEMA_VERSION}); upgrade rovermap")
+            for to in range(v + 1, SCHEMA_VERSION + 1):
+                for stmt in _statements(postgres.MIGRATIONS[to]):
+                    db.execute(stmt)
+            if v != SCHEMA_VERSION:
+                db.execute("UPDATE meta SET value = ? WHERE key = 'schema_version'",
+                           (str(SCHEMA_VERSION),))
 
     @property
     def schema_version(self) -> int:

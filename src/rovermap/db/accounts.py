@@ -155,3 +155,40 @@ def end_session(project: Project, secret: str) -> None:
                    (_digest(secret),))
         db.execute("DELETE FROM credentials WHERE kind = 'session' AND expires < ?",
                    (time.time(),))
+
+
+# -- failed logins: one rate limit for every server of the project -----------------------------
+LOGIN_LIMIT = 5
+"""Failed logins allowed per key (client address, account name) in :data:`LOGIN_WINDOW`."""
+LOGIN_WINDOW = 60.0
+"""Seconds a failed login counts against its keys."""
+
+
+def login_wait(project: Project, keys: tuple[str, ...], *, now: float | None = None) -> float:
+    """Seconds until every key in ``keys`` may try to log in again (0: now).
+
+    A key that has failed :data:`LOGIN_LIMIT` times within the last :data:`LOGIN_WINDOW`
+    seconds waits until enough of those failures are older than the window.  The failures are
+    rows of ``login_failures``, so the limit holds across every server process and host of the
+    project (behind nginx, a second server is not a second set of attempts).
+    """
+    t = time.time() if now is None else now
+    wait = 0.0
+    for key in keys:
+        rows = project.db.execute(
+            "SELECT at FROM login_failures WHERE key = ? AND at > ? ORDER BY at",
+            (key, t - LOGIN_WINDOW)).fetchall()
+        if len(rows) >= LOGIN_LIMIT:
+            oldest_that_counts = float(rows[len(rows) - LOGIN_LIMIT][0])
+            wait = max(wait, LOGIN_WINDOW - (t - oldest_that_counts))
+    return wait
+
+
+def login_failed(project: Project, keys: tuple[str, ...], *, now: float | None = None) -> None:
+    """Count a failed login against each of ``keys`` (and forget failures older than the
+    window, so the table stays small)."""
+    t = time.time() if now is None else now
+    with project.transaction() as db:
+        for key in keys:
+            db.execute("INSERT INTO login_failures (key, at) VALUES (?, ?)", (key, t))
+        db.execute("DELETE FROM login_failures WHERE at < ?", (t - LOGIN_WINDOW,))

@@ -89,9 +89,21 @@ CREATE INDEX credentials_user ON credentials ("user");
 """
 """The schema at version 2 (the PostgreSQL schema starts there; SQLite's history is longer)."""
 
+BASE_VERSION = 2
+"""The version :data:`SCHEMA` is at; :data:`MIGRATIONS` upgrade it from there, in one
+transaction, as :data:`rovermap.project.MIGRATIONS` do for SQLite."""
+
+MIGRATIONS: dict[int, str] = {
+    # 2 -> 3: failed logins, shared by every server (rovermap.db.accounts)
+    3: f"""
+CREATE TABLE login_failures (key TEXT NOT NULL, at {_F} NOT NULL);
+CREATE INDEX login_failures_key ON login_failures (key, at);
+""",
+}
+
 IDENTITY_TABLES = ("events", "places", "location_meta")
 TABLES = ("meta", "layers", "traverse_points", "events", "places", "location_meta", "mosaics",
-          "proposals", "users", "credentials")
+          "proposals", "users", "credentials", "login_failures")
 """Every table, parents before children (the order to copy in)."""
 
 
@@ -253,11 +265,17 @@ class Lease:
                 self.pool.give_back(conn)
 
 
+VERSION = max(MIGRATIONS)
+"""The schema version :func:`create_schema` makes (the same as SQLite's ``SCHEMA_VERSION``)."""
+
+
 def create_schema(conn: Connection) -> None:
-    """Create the tables (inside the caller's write transaction)."""
-    for stmt in SCHEMA.split(";"):
-        if stmt.strip():
-            conn.raw.execute(stmt)
+    """Create the tables at :data:`VERSION` (inside the caller's write transaction): the base
+    schema, then every migration."""
+    for sql in (SCHEMA, *(MIGRATIONS[v] for v in sorted(MIGRATIONS))):
+        for stmt in sql.split(";"):
+            if stmt.strip():
+                conn.raw.execute(stmt)
 
 
 def has_schema(conn: Connection) -> bool:

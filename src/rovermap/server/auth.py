@@ -26,7 +26,6 @@ import json
 import re
 import threading
 import time
-from collections import deque
 from collections.abc import Awaitable, Callable, MutableMapping
 from http.cookies import SimpleCookie
 from typing import Any
@@ -267,35 +266,6 @@ async def _reply(send: Send, status: int, message: str) -> None:
 
 
 # -- the login endpoints -----------------------------------------------------------------------
-class RateLimit:
-    """At most ``limit`` failures per ``window`` seconds per key (client address, account)."""
-
-    def __init__(self, limit: int = 5, window: float = 60.0) -> None:
-        self.limit, self.window = limit, window
-        self._fails: dict[str, deque[float]] = {}
-        self._lock = threading.Lock()
-
-    def wait(self, key: str) -> float:
-        """Seconds until ``key`` may try again (0: now)."""
-        now = time.monotonic()
-        with self._lock:
-            q = self._fails.get(key)
-            while q and now - q[0] > self.window:
-                q.popleft()
-            if not q or len(q) < self.limit:
-                return 0.0
-            return self.window - (now - q[0])
-
-    def fail(self, key: str) -> None:
-        with self._lock:
-            if len(self._fails) > 100_000:
-                self._fails.clear()
-            self._fails.setdefault(key, deque()).append(time.monotonic())
-
-
-LOGIN_LIMIT = RateLimit()
-
-
 async def login(request: Request) -> JSONResponse:
     """``POST /api/login {"name", "password"}``: a session cookie, or 401 (429 when limited)."""
     from .app import read_body
@@ -303,15 +273,15 @@ async def login(request: Request) -> JSONResponse:
     body = decode(await read_body(request), Login)
     client = request.client.host if request.client else "?"
     keys = (f"ip:{client}", f"user:{body.name}")
-    wait = max(LOGIN_LIMIT.wait(k) for k in keys)
+    project: Project = request.app.state.site.project
+    # failures are counted in the database: one limit for every server (db/accounts.py)
+    wait = await asyncio.to_thread(accounts.login_wait, project, keys)
     if wait > 0:
         return JSONResponse({"error": f"too many failed logins; try again in {wait:.0f} s"},
                             status_code=429, headers={"Retry-After": str(int(wait) + 1)})
-    project: Project = request.app.state.site.project
     acct = await asyncio.to_thread(accounts.verify, project, body.name, body.password)
     if acct is None:
-        for k in keys:
-            LOGIN_LIMIT.fail(k)
+        await asyncio.to_thread(accounts.login_failed, project, keys)
         return JSONResponse({"error": "wrong name or password"}, status_code=401)
     secret = await asyncio.to_thread(accounts.new_session, project, acct.name)
     resp = JSONResponse({"name": acct.name, "role": acct.role})
