@@ -359,3 +359,29 @@ def test_mapped_trim_waits_for_the_slowest_pipeline(tmp_path: Path) -> None:
     trim.reached(0, 0.2)  # progress never goes back
     trim.reached(1, 1.0)
     assert trim.done == int(0.9 * 4 * 2**20)
+
+
+@pytest.mark.parametrize("bands", [1, 3])
+def test_tiled_band_interleaved_geotiff_equals_pixel_interleaved(tmp_path: Path,
+                                                                 bands: int) -> None:
+    """libvips cannot read tiled TIFFs with separate planes (``INTERLEAVE=BAND``, as many
+    products are written): those go through GDAL, to the same tiles."""
+    grey = _pixels("uint8")
+    a = np.stack([grey, grey[::-1], grey[:, ::-1]][:bands])
+    profile = {"driver": "GTiff", "width": W, "height": H, "count": bands, "dtype": "uint8",
+               "crs": equirectangular_crs(MARS, 0.0).to_wkt(),
+               "transform": north_up(8_142_406.0, -276_455.0, 0.25),
+               "tiled": True, "blockxsize": 256, "blockysize": 256}
+    ref, sep = tmp_path / "pixel.tif", tmp_path / "band.tif"
+    for path, interleave in ((ref, "pixel"), (sep, "band")):
+        with rasterio.open(path, "w", **profile, interleave=interleave) as ds:
+            ds.write(a)
+    with rasterio.open(sep) as ds:
+        assert ds.tags(ns="IMAGE_STRUCTURE")["INTERLEAVE"] == "BAND"
+    opts = PyramidOptions(fmt="png", progress=False)
+    build_pyramid(ref, tmp_path / "out-pixel", opts)
+    build_pyramid(sep, tmp_path / "out-band", opts)
+    want, got = _tiles(tmp_path / "out-pixel"), _tiles(tmp_path / "out-band")
+    assert want.keys() == got.keys() and len(want) > 4
+    for k in want:
+        np.testing.assert_array_equal(got[k], want[k], err_msg=k)

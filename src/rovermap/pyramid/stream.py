@@ -49,7 +49,7 @@ import numpy.typing as npt
 import pyvips
 import rasterio
 import rasterio.windows
-from rasterio.enums import ColorInterp, MaskFlags
+from rasterio.enums import ColorInterp, Interleaving, MaskFlags
 from tqdm import tqdm
 
 from ..build import InterruptGuard, early_writeback
@@ -642,6 +642,8 @@ def _vips_direct(src: Path, plan: _Plan, jpeg: bool = False, copies: int = 1
         return None
     if any(c == ColorInterp.palette for c in ds.colorinterp):
         return None
+    if ds.driver == "GTiff" and ds.interleaving == Interleaving.band and ds.profile.get("tiled"):
+        return None  # libvips: "tiled separate planes not supported"; GDAL reads them
     layout = None
     if ds.driver == "PDS":
         layout = _pds_raw_layout(src, ds)
