@@ -361,27 +361,45 @@ def test_mapped_trim_waits_for_the_slowest_pipeline(tmp_path: Path) -> None:
     assert trim.done == int(0.9 * 4 * 2**20)
 
 
-@pytest.mark.parametrize("bands", [1, 3])
-def test_tiled_band_interleaved_geotiff_equals_pixel_interleaved(tmp_path: Path,
-                                                                 bands: int) -> None:
-    """libvips cannot read tiled TIFFs with separate planes (``INTERLEAVE=BAND``, as many
-    products are written): those go through GDAL, to the same tiles."""
+@pytest.mark.parametrize(("bands", "interleave", "compress", "direct"), [
+    (1, "band", None, False), (3, "band", None, False), (1, "pixel", "zstd", False),
+    (3, "pixel", "webp", False), (1, "pixel", "deflate", True), (3, "pixel", "lzw", True)])
+def test_geotiffs_libvips_cannot_read_go_through_gdal(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, bands: int, interleave: str,
+        compress: str | None, direct: bool) -> None:
+    """libvips' libtiff reads neither tiled separate planes (``INTERLEAVE=BAND``, as many
+    products are written) nor ZSTD or WebP compression: those go through GDAL, to the same
+    tiles as an uncompressed pixel-interleaved copy; what it reads stays on the direct path."""
+    from rovermap.pyramid import stream
+
+    taken: list[bool] = []
+    real = stream._vips_direct
+
+    def spy(*args: object, **kw: object) -> object:
+        got = real(*args, **kw)  # type: ignore[arg-type]
+        taken.append(got is not None)
+        return got
+
+    monkeypatch.setattr(stream, "_vips_direct", spy)
     grey = _pixels("uint8")
     a = np.stack([grey, grey[::-1], grey[:, ::-1]][:bands])
     profile = {"driver": "GTiff", "width": W, "height": H, "count": bands, "dtype": "uint8",
                "crs": equirectangular_crs(MARS, 0.0).to_wkt(),
                "transform": north_up(8_142_406.0, -276_455.0, 0.25),
                "tiled": True, "blockxsize": 256, "blockysize": 256}
-    ref, sep = tmp_path / "pixel.tif", tmp_path / "band.tif"
-    for path, interleave in ((ref, "pixel"), (sep, "band")):
-        with rasterio.open(path, "w", **profile, interleave=interleave) as ds:
+    ref, sep = tmp_path / "plain.tif", tmp_path / "variant.tif"
+    for path, co in ((ref, {"interleave": "pixel"}),
+                     (sep, {"interleave": interleave, **({"compress": compress} if compress
+                                                         else {}),
+                            **({"WEBP_LOSSLESS": "TRUE"} if compress == "webp" else {})})):
+        with rasterio.open(path, "w", **profile, **co) as ds:
             ds.write(a)
-    with rasterio.open(sep) as ds:
-        assert ds.tags(ns="IMAGE_STRUCTURE")["INTERLEAVE"] == "BAND"
     opts = PyramidOptions(fmt="png", progress=False)
-    build_pyramid(ref, tmp_path / "out-pixel", opts)
-    build_pyramid(sep, tmp_path / "out-band", opts)
-    want, got = _tiles(tmp_path / "out-pixel"), _tiles(tmp_path / "out-band")
+    build_pyramid(ref, tmp_path / "out-plain", opts)
+    taken.clear()
+    build_pyramid(sep, tmp_path / "out-variant", opts)
+    assert taken == [direct]
+    want, got = _tiles(tmp_path / "out-plain"), _tiles(tmp_path / "out-variant")
     assert want.keys() == got.keys() and len(want) > 4
     for k in want:
         np.testing.assert_array_equal(got[k], want[k], err_msg=k)

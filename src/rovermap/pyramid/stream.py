@@ -49,7 +49,7 @@ import numpy.typing as npt
 import pyvips
 import rasterio
 import rasterio.windows
-from rasterio.enums import ColorInterp, Interleaving, MaskFlags
+from rasterio.enums import ColorInterp, MaskFlags
 from tqdm import tqdm
 
 from ..build import InterruptGuard, early_writeback
@@ -628,6 +628,27 @@ class _MappedTrim:
             self.done = upto
 
 
+VIPS_TIFF_CODECS = frozenset({"none", "lzw", "deflate", "packbits", "jpeg"})
+"""TIFF compressions the libtiff inside libvips (pyvips-binary) decodes.  It has no ZSTD,
+WebP or LERC: a *stripped* ZSTD file fails, but a *tiled* one reads as black without an
+error, so the compression is checked by name, not by trying."""
+
+
+def _vips_reads(src: Path, compression: str | None) -> bool:
+    """Whether libvips decodes the TIFF ``src`` (compressed with ``compression``, GDAL's
+    name): a compression it has (:data:`VIPS_TIFF_CODECS`), then its first pixels read at
+    random access (the header and one tile or strip), which fails for tiled separate planes
+    (``INTERLEAVE=BAND``, as many products are written).  GDAL reads all of these."""
+    if (compression or "none").lower() not in VIPS_TIFF_CODECS:
+        return False
+    try:
+        im = pyvips.Image.new_from_file(str(src), fail_on="error")
+        im.crop(0, 0, min(im.width, 8), min(im.height, 8)).avg()
+    except pyvips.Error:
+        return False
+    return True
+
+
 def _vips_direct(src: Path, plan: _Plan, jpeg: bool = False, copies: int = 1
                  ) -> tuple[list[pyvips.Image], dict[str, Any], _MappedTrim | None] | None:
     """The source straight into libvips (8/16-bit GeoTIFF, or one-band PDS3 raw lines, in
@@ -642,8 +663,9 @@ def _vips_direct(src: Path, plan: _Plan, jpeg: bool = False, copies: int = 1
         return None
     if any(c == ColorInterp.palette for c in ds.colorinterp):
         return None
-    if ds.driver == "GTiff" and ds.interleaving == Interleaving.band and ds.profile.get("tiled"):
-        return None  # libvips: "tiled separate planes not supported"; GDAL reads them
+    if ds.driver == "GTiff" and not _vips_reads(
+            src, None if ds.compression is None else ds.compression.name):
+        return None  # what libvips' libtiff cannot read goes through GDAL, which reads it all
     layout = None
     if ds.driver == "PDS":
         layout = _pds_raw_layout(src, ds)
