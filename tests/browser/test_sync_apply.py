@@ -55,6 +55,14 @@ def test_corrections_from_elsewhere_are_applied_without_a_reload(
         reloads, applied, version = start
         t = httpx.get(f"{url}/api/traverse").json()
         a, b = (int(i) for i in t["locations"][3:5])
+        # the first location is selected: it stays where it is (the start of the traverse),
+        # so its details are not fetched again for edits elsewhere
+        mp.js("rm.select(0)")
+        mp.page.wait_for_selector("#details:not([hidden])", timeout=10000)
+        # counted as the page calls fetch: the same task that shows the new version
+        mp.page.evaluate("""() => { const f = window.fetch; window.detailFetches = [];
+            window.fetch = (u, ...a) => { if (String(u).includes('/api/locations/'))
+              window.detailFetches.push(String(u)); return f(u, ...a); }; }""")
         # two people elsewhere move two locations and reset one: three events in a row
         v = version
         for body in ({"point": a, "x": t["corrected"][2 * a] + 3.0,
@@ -65,6 +73,8 @@ def test_corrections_from_elsewhere_are_applied_without_a_reload(
         v = _write(url, "/api/corrections/reset", {"point": a, "base_version": v})["version"]
         mp.page.wait_for_function(f"() => window.rovermap.sync.version >= {v}")
         assert mp.js("[rm.sync.reloads, rm.sync.applied]") == [reloads, applied + 3]
+        assert mp.js("rm.traverse.selected") == 0
+        assert mp.page.evaluate("() => window.detailFetches") == []
         assert np.allclose(_page_path(mp), _server_path(url), atol=1e-9, rtol=0)
         assert sorted(mp.js("Array.from(rm.traverse.data.anchors.keys())")) == \
             sorted(int(k) for k in httpx.get(f"{url}/api/traverse").json()["anchors"])

@@ -203,7 +203,14 @@ async function addTraverse(s, m, status) {
   let mosaicsVersion = s.site.mosaics_version;
   /** @type {DetailsPanel | null} */
   let panel = null;
+  /** Where the details panel's location was drawn when it was last fetched. */
+  let detailsAt = '';
+  const drawnAt = (/** @type {number} */ idx) => {
+    const c = tview.data?.corrected;
+    return c ? `${idx}:${c[2 * idx]}:${c[2 * idx + 1]}` : '';
+  };
   const showDetails = async (/** @type {number} */ idx) => {
+    detailsAt = drawnAt(idx);
     try {
       const loc = await api.getLocation(idx);
       if (tview.selected === idx) {
@@ -216,7 +223,9 @@ async function addTraverse(s, m, status) {
   const sync = new Sync({
     view: tview, messages: status.messages, loading: status.loading,
     onReload: () => {
-      if (tview.selected >= 0) {
+      // a team's edits elsewhere leave most locations where they were: refetch the details
+      // only when the selected one moved (its history changes only then)
+      if (tview.selected >= 0 && drawnAt(tview.selected) !== detailsAt) {
         showDetails(tview.selected);
       }
       mosaics.current?.update();
