@@ -53,6 +53,14 @@ def _tiles(root: Path, ext: str = "png") -> dict[str, npt.NDArray[np.uint8]]:
             for p in sorted(root.rglob(f"*.{ext}"))}
 
 
+def _assert_same_tiles(want_root: Path, got_root: Path, ext: str = "png") -> None:
+    """The two pyramids have the same tiles (more than five) with the same pixels."""
+    want, got = _tiles(want_root, ext), _tiles(got_root, ext)
+    assert got.keys() == want.keys() and len(want) > 5
+    for k in want:
+        np.testing.assert_array_equal(got[k], want[k], err_msg=k)
+
+
 @pytest.mark.parametrize("dtype", ["uint8", "uint16"])
 def test_jp2_pyramid_equals_geotiff_pyramid(tmp_path: Path, dtype: str) -> None:
     a = _pixels(dtype)
@@ -146,10 +154,7 @@ def test_pds3_img_pyramid_equals_geotiff_pyramid(tmp_path: Path, dtype: str, fmt
     opts = PyramidOptions(fmt=fmt, progress=False)  # type: ignore[arg-type]
     build_pyramid(tif, tmp_path / "out-tif", opts)
     build_pyramid(img, tmp_path / "out-img", opts)
-    ext = "png" if fmt == "png" else "jpg"
-    ref, got = _tiles(tmp_path / "out-tif", ext), _tiles(tmp_path / "out-img", ext)
-    assert got.keys() == ref.keys() and len(ref) > 5
-    assert all(np.array_equal(got[k], ref[k]) for k in ref)
+    _assert_same_tiles(tmp_path / "out-tif", tmp_path / "out-img", "png" if fmt == "png" else "jpg")
 
 
 # -- single-tile JPEG 2000 through OpenJPEG directly; the PNG framing ------------------------
@@ -203,10 +208,7 @@ def test_untiled_jp2_with_nodata_equals_geotiff(tmp_path: Path, fmt: str) -> Non
     opts = PyramidOptions(fmt=fmt, progress=False)  # type: ignore[arg-type]
     build_pyramid(tif, tmp_path / "out-tif", opts)
     build_pyramid(jp2, tmp_path / "out-jp2", opts)
-    ext = "png" if fmt == "png" else "jpg"
-    ref, got = _tiles(tmp_path / "out-tif", ext), _tiles(tmp_path / "out-jp2", ext)
-    assert got.keys() == ref.keys() and len(ref) > 5
-    assert all(np.array_equal(got[k], ref[k]) for k in ref)
+    _assert_same_tiles(tmp_path / "out-tif", tmp_path / "out-jp2", "png" if fmt == "png" else "jpg")
 
 
 @pytest.mark.parametrize("shape", [(3, 70000, 1), (4, 30000, 3), (2, 65534, 1), (2, 65535, 1),
@@ -399,7 +401,4 @@ def test_geotiffs_libvips_cannot_read_go_through_gdal(
     taken.clear()
     build_pyramid(sep, tmp_path / "out-variant", opts)
     assert taken == [direct]
-    want, got = _tiles(tmp_path / "out-plain"), _tiles(tmp_path / "out-variant")
-    assert want.keys() == got.keys() and len(want) > 4
-    for k in want:
-        np.testing.assert_array_equal(got[k], want[k], err_msg=k)
+    _assert_same_tiles(tmp_path / "out-plain", tmp_path / "out-variant")
