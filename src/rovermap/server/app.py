@@ -402,6 +402,7 @@ POLL_SECONDS = 0.02
 """How often a server on SQLite re-reads the counters when nothing woke it (another process's
 commit, the CLI): one indexed read."""
 PG_POLL_SECONDS = 0.1
+"""The same on PostgreSQL, where another server's commit wakes it at once (LISTEN/NOTIFY)."""
 PRELOAD_WAIT_SECONDS = 5.0
 """How long a starting server waits for the mosaics' masks before it accepts requests (a few
 hundred milliseconds for a few hundred mosaics; the rest loads in the background)."""
@@ -409,7 +410,7 @@ WARM_CONNECTIONS = 6
 """PostgreSQL connections a server opens at start, idle in the project's pool (about the
 worker threads a busy server keeps: asyncio's default executor has ``cpu + 4``)."""
 _PING: tuple[Change, str] = (("ping", {}, None), ": keep-alive\n\n")
-"""The same on PostgreSQL, where another server's commit wakes it at once (LISTEN/NOTIFY)."""
+"""The keep-alive the poller puts in every stream's queue (``settings.sse_keepalive``)."""
 
 
 def _event_id(v: Versions) -> str:
