@@ -267,7 +267,7 @@ class Project:
                 self._pool = Pool(self.db_url)
             return self._pool
 
-    def warm(self, n: int = 4) -> None:
+    def warm(self, n: int) -> None:
         """Have ``n`` database connections open and idle (PostgreSQL; a no-op on SQLite,
         whose connections are cheap): a server calls it at start."""
         if self.db_url is not None:

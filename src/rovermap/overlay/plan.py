@@ -79,8 +79,10 @@ class PlanStats:
 def plan_tile(index: MosaicIndex, masks: MaskSource, map_tile_bounds: Bounds,
               map_resolution: float, *, z_choice: ZChoice = "finer",
               erosion: int = DEFAULT_EROSION, cull: bool = True, tile_size: int = 256,
-              stats: PlanStats | None = None) -> list[PlanEntry]:
-    """The mosaic tiles to draw in one map tile, bottom first.
+              stats: PlanStats | None = None,
+              hits: Sequence[PlacedMosaic] | None = None) -> list[PlanEntry]:
+    """The mosaic tiles to draw in one map tile, bottom first (``hits``: what
+    ``index.query(map_tile_bounds)`` answers, when the caller has asked it).
 
     Candidates are the level-``mz`` tiles (``mz`` by :func:`~.index.choose_level`) of every
     mosaic whose placed footprint meets the map tile.  Going top-most first, tile ``T`` with
@@ -112,7 +114,8 @@ def plan_tile(index: MosaicIndex, masks: MaskSource, map_tile_bounds: Bounds,
         st.drawn += len(out)
         return out
     bx0, by0, bx1, by1 = map_tile_bounds
-    hits = index.query(map_tile_bounds)
+    if hits is None:
+        hits = index.query(map_tile_bounds)
 
     def tile_range(m: PlacedMosaic) -> tuple[int, float, float, float, int, int, int, int]:
         """mosaic_tile_range, inlined (the same operations on the same floats)."""
@@ -288,12 +291,14 @@ class Overlay:
             if without is not None and without in index.by_point:
                 drag = self._without_state(int(without))
                 index = drag[2]
-                sig = tuple(m.signature for m in index.query(b))
+                hits = index.query(b)
+                sig = tuple(m.signature for m in hits)
                 got = drag[3].get(key)
                 if got is not None and got[0] == sig:
                     return got[1], True
             else:
-                sig = tuple(m.signature for m in index.query(b))
+                hits = index.query(b)
+                sig = tuple(m.signature for m in hits)
                 cached = self.cache.get(key, sig)
                 if cached is not None:
                     return cached, True
@@ -311,7 +316,7 @@ class Overlay:
             with self._compute:
                 plan = plan_tile(index, self.masks, b, self.grid.resolution(z),
                                  z_choice=self.z_choice, erosion=self.erosion,
-                                 tile_size=self.grid.tile_size, stats=stats)
+                                 tile_size=self.grid.tile_size, stats=stats, hits=hits)
             mine.plan = plan
             with self._lock:
                 if drag is None:
