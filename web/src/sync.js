@@ -38,15 +38,9 @@ export function applyCorrection(data, v) {
     changed.delete(p);
   }
   const idx = Array.from(changed.keys()).sort((a, b) => a - b);
-  /** @type {Map<number, number[]>} */
-  const anchors = new Map();
-  const xy = new Float64Array(2 * idx.length);
-  idx.forEach((i, j) => {
-    const a = /** @type {number[]} */ (changed.get(i));
-    anchors.set(i, a);
-    xy[2 * j] = a[0];
-    xy[2 * j + 1] = a[1];
-  });
+  // sorted like the server's JSON
+  const anchors = new Map(idx.map((i) => [i, /** @type {number[]} */ (changed.get(i))]));
+  const xy = Float64Array.from(idx.flatMap((i) => /** @type {number[]} */ (anchors.get(i))));
   const rotations = new Map(data.rotations);
   rotations.delete(p); // the anchor's move now carries no heading
   return {
