@@ -388,6 +388,20 @@ async def _get(reader: asyncio.StreamReader, writer: asyncio.StreamWriter, host:
     return status
 
 
+def server_processes(url: str) -> list[int]:
+    """The processes of the ``rovermap serve`` at ``url`` that answer requests: its workers
+    (``--workers N``), else itself."""
+    import psutil
+
+    port = url.rsplit(":", 1)[1]
+    for proc in psutil.process_iter(["cmdline"]):
+        cmd = proc.info["cmdline"] or []
+        if "serve" in cmd and "--port" in cmd and cmd[cmd.index("--port") + 1:][:1] == [port]:
+            kids = [k.pid for k in proc.children() if "spawn_main" in " ".join(k.cmdline())]
+            return kids or [proc.pid]
+    raise RuntimeError(f"no rovermap serve process on port {port}")
+
+
 async def plan_pass(url: str, tiles: list[tuple[int, int, int]], conns: int,
                     users: int = 1) -> list[float]:
     """Ask for the plans of ``tiles`` over ``conns`` connections; the latency of each.
@@ -446,13 +460,19 @@ def cold_plans(args: argparse.Namespace) -> bool:
     on = {"ROVERMAP_DB": "sqlite"}
     conns = args.plan_connections
     rows: list[tuple[str, list[float]]] = []
+    splits: dict[str, list[float]] = {}
     with tempfile.TemporaryDirectory(prefix="rovermap-plans-") as tmp:
         def fresh(label: str, env: dict[str, str], users: int = 1, n: int = conns,
                   wait: float = 0.0, warm: bool = False, workers: int = 1) -> None:
             with running_server(root, env=env, log=Path(tmp) / "s.log",
                                 workers=workers) as url:
                 time.sleep(wait)
+                procs = server_processes(url)
+                before = [cpu_seconds([q]) for q in procs]
                 rows.append((label, uvloop.run(plan_pass(url, tiles, n, users))))
+                if workers > 1:  # how the pass's work split between the workers
+                    splits[label] = [cpu_seconds([q]) - b for q, b in zip(procs, before,
+                                                                          strict=True)]
                 if warm:
                     rows.append((f"warm, {n} connections", uvloop.run(plan_pass(url, tiles,
                                                                                    n))))
@@ -471,9 +491,11 @@ def cold_plans(args: argparse.Namespace) -> bool:
     serial = rows[0][1]
     for label, lat in rows:
         over = sum(1 for v in lat if v > PLANS_LIMIT_S)
+        split = splits.get(label)
         print(f"  {label:<34} p50 {pct(lat, 50):7.1f} ms  p99 {pct(lat, 99):7.1f} ms  max "
               f"{max(lat) * 1000:7.1f} ms  mean {sum(lat) / len(lat) * 1000:7.1f} ms  over 1 s "
-              f"{over:>3}", flush=True)
+              f"{over:>3}" + ("" if split is None else "  CPU per worker "
+                              + " / ".join(f"{c:.2f}" for c in split) + " s"), flush=True)
     ok = True
     for label, lat in rows[1:]:
         if label.startswith("warm"):

@@ -170,3 +170,34 @@ def _move_heading(tmp_path: Path) -> None:
         corrections.move(p, 9, (1.0, 2.0), user="ann\nbob", base_version=None)
     with pytest.raises(InputError, match="heading"):
         corrections.move(p, 9, (1.0, 2.0), user="a", base_version=None, heading_deg=float("nan"))
+
+
+def test_kept_versions_see_every_commit(tmp_path):
+    """Project.versions keeps its last answer per connection (PRAGMA data_version): a commit
+    by this connection, by another thread's and by another process's is seen at once."""
+    import subprocess
+    import sys
+
+    root = tmp_path / "site"
+    p = make_project(root)
+    v0 = p.versions()
+    assert p.versions() == v0  # kept
+    p.add_mosaic(5, "mosaic-5", "navcam/5/dem.tif", {})  # this thread's connection
+    v1 = p.versions()
+    assert v1["mosaics_version"] == v0["mosaics_version"] + 1
+
+    t = threading.Thread(target=corrections.move, args=(p, 3, (1.0, 2.0)), kwargs={
+        "user": "ann", "base_version": v1["version"]})
+    t.start()
+    t.join()  # another connection of this process
+    v2 = p.versions()
+    assert v2["version"] == v1["version"] + 1
+
+    subprocess.run([sys.executable, "-c", (
+        "import sys; from pathlib import Path; from rovermap.project import Project; "
+        "Project(Path(sys.argv[1]), create=False).set_mosaic_order(5, 'front')"), str(root)],
+        check=True)
+    v3 = p.versions()
+    assert v3["mosaics_version"] == v2["mosaics_version"] + 1
+    v3["version"] = -1  # a caller's copy: the kept answer is not changed through it
+    assert p.versions()["version"] == v2["version"]

@@ -610,8 +610,22 @@ class Project:
 
     # -- versions ------------------------------------------------------------------------------
     def versions(self) -> dict[str, int]:
-        """The change counters a client watches, read in one statement (one snapshot)."""
-        rows = self.db.execute(
+        """The change counters a client watches, read in one statement (one snapshot).
+
+        On SQLite the last answer of this thread's connection is kept with the connection's
+        ``PRAGMA data_version`` (which changes whenever another connection, in this process
+        or another, commits) and its ``total_changes`` (its own writes), both read *before*
+        the counters: while neither has moved nothing was committed since, so the kept
+        answer is still the current one.  A server asks on every overlay plan; the pragma
+        costs a fifth of the read."""
+        db = self.db
+        stamp = None
+        if self.db_url is None:
+            stamp = (db.execute("PRAGMA data_version").fetchone()[0], db.total_changes)
+            kept = getattr(self._local, "versions", None)
+            if kept is not None and kept[0] is db and kept[1] == stamp:
+                return dict(kept[2])
+        rows = db.execute(
             "SELECT key, value FROM meta WHERE key IN "
             "('traverse_version', 'mosaics_version', 'layers_version', 'proposals_version') "
             "UNION ALL SELECT 'version', CAST(COALESCE(MAX(id), 0) AS TEXT) FROM events"
@@ -620,6 +634,8 @@ class Project:
                "proposals_version": 0}
         out.update({r[0]: int(json.loads(r[1]) if isinstance(r[1], str) else r[1])
                     for r in rows})
+        if stamp is not None:
+            self._local.versions = (db, stamp, dict(out))
         return out
 
 

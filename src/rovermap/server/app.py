@@ -620,6 +620,7 @@ def create_app(settings: Settings) -> Any:
     static = settings.static()
     warn_if_missing(static)
     routes = [
+        Route("/api/overlay", overlay),  # first: a map view asks for dozens at once
         *frontend_routes(static),
         *wmts_routes, *tilejson_routes, *profile_routes,
         *proposal_routes,
@@ -640,7 +641,6 @@ def create_app(settings: Settings) -> Any:
         Route("/api/export", export),
         Route("/api/mosaics", mosaics),
         Route("/api/mosaics/{point}/order", mosaic_order, methods=["POST"]),
-        Route("/api/overlay", overlay),
         Route("/api/login", auth.login, methods=["POST"]),
         Route("/api/logout", auth.logout, methods=["POST"]),
         Route("/api/me", auth.me),
