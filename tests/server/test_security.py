@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import os
 import subprocess
 import sys
 import threading
@@ -25,14 +26,15 @@ PASSWORD = "correct horse battery"
 
 
 @contextlib.contextmanager
-def serving(data: Path, *args: str) -> Iterator[str]:
+def serving(data: Path, *args: str, env: dict[str, str] | None = None) -> Iterator[str]:
     """``rovermap serve`` that may need a login: ready when ``/api/me`` answers."""
     port = free_port()
-    log = data.parent / "server-auth.log"
+    log = data.parent / f"server-auth-{port}.log"
     cmd = [sys.executable, "-m", "rovermap", "--data", str(data), "serve", "--port", str(port),
            "--workers", "1", *args]
     with open(log, "w") as out:
-        proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT)
+        proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT,
+                                env=None if env is None else {**os.environ, **env})
     url = f"http://127.0.0.1:{port}"
     try:
         deadline = time.monotonic() + 30
@@ -276,6 +278,50 @@ def test_login_sets_a_strict_cookie_and_roles_apply(team_site):
     assert c.post("/api/logout", json={}).status_code == 200
     assert c.get("/api/traverse").status_code == 401
     assert [e.user for e in corrections.events(Project(root, db=db))][-2:] == ["eddie", "ada"]
+
+
+def _refused_soon(url: str, **kw: object) -> None:
+    """Wait (30 s at most) until ``GET /api/traverse`` with ``kw`` is refused with a 401."""
+    deadline = time.monotonic() + 30
+    while httpx.get(f"{url}/api/traverse", **kw).status_code != 401:  # type: ignore[arg-type]
+        assert time.monotonic() < deadline, f"{url} still accepts the credential"
+        time.sleep(0.05)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_a_logout_holds_on_every_server_at_once(tmp_path, backend):
+    """Two servers of one project, trusting a lookup for an hour: a logout on one, and an
+    account removed by the CLI, are refused by the other as soon as its poller sees the
+    accounts' counter move, not an hour later."""
+    with contextlib.ExitStack() as stack:
+        db = None if backend == "sqlite" else stack.enter_context(pg_url())
+        root = tmp_path / "site"
+        if db is None:
+            make_project(root).close()
+        else:
+            p = Project(root, db=db)
+            _fill(p)
+            p.close()
+        site = (root.as_posix(), root, db)
+        for name in ("eddie", "ed2"):
+            assert _users_cli(site, "add", name, "--role", "editor",
+                              stdin=PASSWORD + "\n").returncode == 0
+        args = ("--db", db) if db else ()
+        env = {"ROVERMAP_AUTH_CACHE_SECONDS": "3600"}
+        a = stack.enter_context(serving(root, *args, env=env))
+        b = stack.enter_context(serving(root, *args, env=env))
+        c = _login(a, "eddie")
+        cookies = {"rovermap_session": c.cookies["rovermap_session"]}
+        assert httpx.get(f"{b}/api/traverse", cookies=cookies).status_code == 200  # b keeps it
+        assert c.post("/api/logout", json={}).status_code == 200
+        _refused_soon(b, cookies=cookies)
+
+        token = _users_cli(site, "token", "ed2").stdout.strip()
+        h = {"Authorization": f"Bearer {token}"}
+        assert httpx.get(f"{b}/api/traverse", headers=h).status_code == 200
+        assert _users_cli(site, "remove", "ed2").returncode == 0
+        _refused_soon(b, headers=h)
+        _refused_soon(a, headers=h)
 
 
 def test_tokens_need_no_origin(team_site):

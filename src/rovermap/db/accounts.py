@@ -13,6 +13,7 @@ from __future__ import annotations
 import functools
 import hashlib
 import secrets
+import sqlite3
 import time
 from dataclasses import dataclass
 from typing import Literal
@@ -22,7 +23,7 @@ from argon2.exceptions import InvalidHashError, VerificationError
 
 from ..corrections import check_user
 from ..errors import InputError, NotFoundError
-from ..project import Project
+from ..project import Project, bump_counter
 
 Role = Literal["viewer", "editor", "admin"]
 ROLES: tuple[Role, ...] = ("viewer", "editor", "admin")
@@ -65,6 +66,23 @@ def _digest(secret: str) -> str:
     return hashlib.sha256(secret.encode()).hexdigest()
 
 
+VERSION_KEY = "accounts_version"
+"""The counter (``meta``) bumped by every change that can end a credential or the need for one:
+a server's poller clears its cached lookups when it moves (``server/app.py``), so a logout,
+a removed account or a new password on one server holds on every other at once."""
+
+
+def _changed(db: sqlite3.Connection) -> None:
+    """Bump :data:`VERSION_KEY` inside the caller's transaction."""
+    bump_counter(db, VERSION_KEY)
+
+
+def version(project: Project) -> int:
+    """The current :data:`VERSION_KEY` (0 before any account change)."""
+    row = project.db.execute("SELECT value FROM meta WHERE key = ?", (VERSION_KEY,)).fetchone()
+    return 0 if row is None else int(row[0])
+
+
 def has_accounts(project: Project) -> bool:
     return project.db.execute("SELECT 1 FROM users LIMIT 1").fetchone() is not None
 
@@ -81,6 +99,7 @@ def add_user(project: Project, name: str, role: str, password: str) -> Account:
             raise InputError(f"there is already an account {name!r}")
         db.execute("INSERT INTO users (name, role, password_hash) VALUES (?, ?, ?)",
                    (name, r, h))
+        _changed(db)
     return Account(name, r)
 
 
@@ -94,6 +113,7 @@ def remove_user(project: Project, name: str) -> None:
     with project.transaction() as db:
         if db.execute("DELETE FROM users WHERE name = ?", (name,)).rowcount == 0:
             raise NotFoundError(f"no account {name!r}")
+        _changed(db)
 
 
 def set_password(project: Project, name: str, password: str) -> None:
@@ -106,6 +126,7 @@ def set_password(project: Project, name: str, password: str) -> None:
                       (h, name)).rowcount == 0:
             raise NotFoundError(f"no account {name!r}")
         db.execute("DELETE FROM credentials WHERE \"user\" = ? AND kind = 'session'", (name,))
+        _changed(db)
 
 
 def verify(project: Project, name: str, password: str) -> Account | None:
@@ -155,6 +176,7 @@ def end_session(project: Project, secret: str) -> None:
                    (_digest(secret),))
         db.execute("DELETE FROM credentials WHERE kind = 'session' AND expires < ?",
                    (time.time(),))
+        _changed(db)
 
 
 # -- failed logins: one rate limit for every server of the project -----------------------------

@@ -24,6 +24,7 @@ from starlette.responses import JSONResponse, Response, StreamingResponse
 from starlette.routing import Route
 
 from .. import corrections
+from ..db import accounts
 from ..errors import InputError, NotFoundError, RovermapError
 from ..layers import Layer
 from ..localize.run import mosaic_rotations
@@ -449,6 +450,12 @@ def _changes(p: Project, last: Versions) -> tuple[Versions, list[Change]]:
     return now, out
 
 
+def _poll(p: Project, last: Versions) -> tuple[Versions, list[Change], int]:
+    """:func:`_changes`, and the accounts' counter (:data:`rovermap.db.accounts.VERSION_KEY`)."""
+    now, changes = _changes(p, last)
+    return now, changes, accounts.version(p)
+
+
 def _sse(change: Change) -> str:
     kind, versions, extra = change
     data = versions if extra is None else {**versions, **extra}
@@ -460,6 +467,8 @@ async def _poller(app: Starlette) -> None:
     each change encoded once for all of them."""
     st: SiteState = app.state.site
     last = await asyncio.to_thread(st.versions)
+    guard: auth.Guard | None = getattr(app.state, "guard", None)
+    logins = await asyncio.to_thread(accounts.version, st.project)
     poll = POLL_SECONDS if st.project.db_url is None else PG_POLL_SECONDS
     keepalive = app.state.settings.sse_keepalive
     ping_at = time.monotonic() + keepalive
@@ -472,10 +481,13 @@ async def _poller(app: Starlette) -> None:
             for q in list(st.listeners):
                 q.put_nowait(_PING)
         try:
-            now, changes = await asyncio.to_thread(_changes, st.project, last)
+            now, changes, seen = await asyncio.to_thread(_poll, st.project, last)
         except Exception:
             continue
         last = now
+        if seen != logins and guard is not None:  # a logout, removal or new password
+            guard.clear()
+        logins = seen
         for change in changes:
             item = (change, _sse(change))
             for q in list(st.listeners):
@@ -685,4 +697,5 @@ def create_app(settings: Settings) -> Any:
     store = TileStore(project.tiles_dir, settings.tile_cache_mb << 20)
     app.state.tiles = store
     hosts = auth.default_hosts(settings.host, settings.allowed_hosts)
-    return auth.Guard(TileMiddleware(app, store), project, hosts)
+    guard = app.state.guard = auth.Guard(TileMiddleware(app, store), project, hosts)
+    return guard

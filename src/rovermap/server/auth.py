@@ -23,6 +23,7 @@ import asyncio
 import getpass
 import ipaddress
 import json
+import os
 import re
 import threading
 import time
@@ -59,8 +60,10 @@ WRITE_ROLES: tuple[tuple[re.Pattern[str], Role], ...] = (
     (re.compile(r"^/api/users(?:/|$)"), "admin"),
 )
 """The role a write needs, first match; every other write needs ``editor``."""
-CACHE_SECONDS = 5.0
-"""How long a credential lookup (and whether accounts exist) is trusted before re-reading."""
+CACHE_SECONDS = float(os.environ.get("ROVERMAP_AUTH_CACHE_SECONDS", "5") or 5)
+"""How long a credential lookup (and whether accounts exist) is trusted before re-reading, at
+most: a server's poller also clears the lookups as soon as any server, or the CLI, ends a
+session, removes an account or changes a password (:meth:`Guard.clear`)."""
 
 
 class ExposureError(RovermapError):
@@ -132,7 +135,7 @@ class Guard:
         self.local = Account(_os_user(), "admin")
         self._lock = threading.Lock()
         self._cache: dict[str, tuple[float, Account | None]] = {}
-        self._accounts: tuple[float, bool] = (0.0, False)
+        self._accounts: tuple[float, bool] = (-float("inf"), False)
 
     def accounts_enabled(self) -> bool:
         at, value = self._accounts
@@ -173,6 +176,12 @@ class Guard:
     def forget(self, secret: str) -> None:
         with self._lock:
             self._cache.pop(secret, None)
+
+    def clear(self) -> None:
+        """Forget every cached lookup, and whether accounts exist (the accounts changed)."""
+        with self._lock:
+            self._cache.clear()
+            self._accounts = (-float("inf"), False)
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] not in ("http", "websocket"):
