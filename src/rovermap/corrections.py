@@ -328,6 +328,7 @@ def append(
     heading_deg: float | None = None,
     auto: bool = False,
     also: Callable[[Any], None] | None = None,
+    keep_heading: bool = False,
 ) -> Correction:
     """Validate and append one event; return it once it is committed (durable).
 
@@ -338,7 +339,9 @@ def append(
     ``heading_deg`` (degrees, stored modulo 360) is only for a move.  ``also(db)`` runs in
     the same transaction, after the checks and before the event is written: a change that must
     commit with the event or not at all (accepting a proposal); an error it raises rolls both
-    back.
+    back.  ``keep_heading``: a move without ``heading_deg`` takes the heading of the move the
+    location's anchor comes from, if it set one (:func:`effective_moves`), and stores it: a
+    drag of a location an accepted proposal turned moves its mosaic without turning it back.
     """
     if kind not in ("move", "reset", "undo", "redo", "restore"):
         raise InputError(f"unknown correction kind {kind!r}")
@@ -354,6 +357,10 @@ def append(
         with cache.lock:  # the cache is read here and only advanced from committed events
             st = _advance(db, cache)
             point, target, from_xy = _check_edit(db, st, kind, base_version, point, target)
+            if keep_heading and kind == "move" and heading is None and point is not None:
+                kept = cache.tagged.anchors.get(point)
+                if kept is not None and kept[1] != NO_HEADING:
+                    heading = kept[1]
         if also is not None:
             also(db)
         row = db.execute(
@@ -417,10 +424,11 @@ def move(
     heading_deg: float | None = None,
     auto: bool = False,
     also: Callable[[Any], None] | None = None,
+    keep_heading: bool = False,
 ) -> Correction:
     """Anchor location ``point`` at ``to`` (:func:`append` of a ``move``)."""
     return append(project, "move", user=user, base_version=base_version, point=point, to=to,
-                  heading_deg=heading_deg, auto=auto, also=also)
+                  heading_deg=heading_deg, auto=auto, also=also, keep_heading=keep_heading)
 
 
 def _current_position(db: Any, anchors: Anchors, point: int) -> tuple[float, float]:

@@ -109,6 +109,40 @@ def test_rotations_and_history_show_the_heading(fresh_site: Site) -> None:
     assert [(e["heading_deg"], e["auto"]) for e in rows] == [(95.0, True), (None, False)]
 
 
+def test_a_drag_keeps_the_heading_of_an_accepted_proposal(fresh_site: Site) -> None:
+    """``POST /api/corrections`` without ``heading_deg`` (what the page sends on a drag) keeps
+    the heading the location's anchor has and stores it; an explicit null drops it."""
+    p = Project(fresh_site.root)
+    try:
+        run.store(p, _prop(1, x=-27.0))
+        run.accept(p, 1, user="ana")  # reported heading 90, proposed 95: rotation +5
+    finally:
+        p.close()
+    with running_server(fresh_site.root) as url:
+        c = httpx.Client(base_url=url, headers={"Origin": url})
+
+        def drag(x: float, **extra: object) -> dict[str, object]:
+            base = c.get("/api/traverse").json()["version"]
+            r = c.post("/api/corrections", json={"point": 1, "x": x, "y": 2.0,
+                                                 "base_version": base, **extra})
+            assert r.status_code == 200, r.text
+            ev: dict[str, object] = r.json()["event"]
+            return ev
+
+        assert drag(-26.0)["heading_deg"] == 95.0  # kept, and written in the log
+        assert c.get("/api/traverse").json()["mosaic_rotations"] == {"1": 5.0}
+        assert drag(-25.0, heading_deg=100.0)["heading_deg"] == 100.0  # a new one
+        assert drag(-24.0)["heading_deg"] == 100.0
+        assert drag(-23.0, heading_deg=None)["heading_deg"] is None  # dropped on purpose
+        assert c.get("/api/traverse").json()["mosaic_rotations"] == {}
+        assert drag(-22.0)["heading_deg"] is None  # nothing to keep
+        assert c.post("/api/undo", json={"base_version": c.get("/api/traverse").json()[
+            "version"]}).status_code == 200
+        assert c.post("/api/undo", json={"base_version": c.get("/api/traverse").json()[
+            "version"]}).status_code == 200  # back to the move with heading 100
+        assert drag(-21.0)["heading_deg"] == 100.0
+
+
 def test_dem_export_follows_the_corrected_heading(fresh_site: Site, tmp_path) -> None:
     p = Project(fresh_site.root)
     try:

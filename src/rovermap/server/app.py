@@ -350,7 +350,10 @@ async def _edit(request: Request, kind: str) -> JSONResponse:
     body = schema.decode(await read_body(request), _EDIT_BODIES[kind])
     kwargs: dict[str, Any] = {}
     if isinstance(body, schema.MoveBody):
-        kwargs.update(point=body.point, to=(body.x, body.y), heading_deg=body.heading_deg)
+        unset = body.heading_deg is msgspec.UNSET
+        kwargs.update(point=body.point, to=(body.x, body.y), keep_heading=unset,
+                      heading_deg=None if isinstance(body.heading_deg, msgspec.UnsetType)
+                      else body.heading_deg)
     elif isinstance(body, schema.ResetBody):
         kwargs["point"] = body.point
     elif isinstance(body, schema.RestoreBody):

@@ -53,7 +53,9 @@ class MoveBody(Body, frozen=True):
     point: Index
     x: Coordinate
     y: Coordinate
-    heading_deg: Heading | None = None
+    heading_deg: Heading | msgspec.UnsetType | None = msgspec.UNSET
+    """Omitted: the heading the location's anchor has (``corrections.append`` ``keep_heading``);
+    null: none (the mosaic drawn at the reported heading)."""
     user: str | None = None
 
 
