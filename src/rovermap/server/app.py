@@ -56,6 +56,7 @@ class SiteState:
         self.listeners: set[asyncio.Queue[Any]] = set()
         self._overlay: Overlay | None = None
         self._rotations: tuple[tuple[int, int], dict[str, float]] | None = None
+        self._placed: tuple[tuple[int, int], Any] | None = None
         self.traverse_body: tuple[tuple[int, int, int], bytes] | None = None
         """The last ``/api/traverse`` body and the versions it shows (:func:`traverse`)."""
 
@@ -86,6 +87,23 @@ class SiteState:
                    for k, r in sorted(mosaic_rotations(self.project).items())}
             self._rotations = (key, rot)
         return self._rotations[1]
+
+    def placed(self, v: dict[str, int]) -> Any:
+        """Where the overlay places the mosaics (``v``: :meth:`versions`): the corrected path,
+        without the rotated mosaics (a correction with a heading), which the culling leaves
+        out as it works on axis-aligned footprints (placed nowhere, the page draws them
+        directly); made once per corrections and traverse version (a dict over Spirit's
+        8751 locations costs milliseconds)."""
+        key = (v["version"], v["traverse_version"])
+        got = self._placed
+        if got is not None and got[0] == key:
+            return got[1]
+        pos, _, _, _ = self.path(v)
+        rotated = {int(k) for k in self.rotations(v)}
+        placed: Any = pos if not rotated else {
+            i: xy for i, xy in enumerate(pos.tolist()) if i not in rotated}
+        self._placed = (key, placed)
+        return placed
 
     def path(self, v: dict[str, int] | None = None
              ) -> tuple[np.ndarray, dict[int, tuple[float, float]], Any, int]:
@@ -611,16 +629,10 @@ def _overlay(request: Request) -> Response:
     without = None if w in (None, "") else _int(w, "without")
     st = _state(request)
     v = st.versions()  # one read for the path, the rotations and the mosaics
-    pos, _, _, _ = st.path(v)
-    rotated = {int(k) for k in st.rotations(v)}
-    # rotated mosaics (a correction with a heading) are left out of the culling, which works
-    # on axis-aligned footprints: placed nowhere here, the page draws them directly
-    placed: Any = pos if not rotated else {
-        i: xy for i, xy in enumerate(pos.tolist()) if i not in rotated}
     from ..overlay import overlay_plan
 
     return Response(msgspec.json.encode(overlay_plan(
-        st.project, z, x, y, placed, without=without, service=st.overlay(),
+        st.project, z, x, y, st.placed(v), without=without, service=st.overlay(),
         positions_key=(v["version"], v["traverse_version"]),
         mosaics_version=v["mosaics_version"])), media_type="application/json")
 
