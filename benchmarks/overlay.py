@@ -27,6 +27,7 @@ and reused while its parameters are unchanged.
     .venv/bin/python benchmarks/overlay.py --holes rocks    # harder: rock shadows, sparse rim
     .venv/bin/python benchmarks/overlay.py --layout walk    # the uniform walk, for comparison
     .venv/bin/python benchmarks/overlay.py --project DATA   # the demo's `--dense` mosaics
+    .venv/bin/python benchmarks/overlay.py --python-plans   # plans without the numba kernel
 """
 
 from __future__ import annotations
@@ -65,6 +66,7 @@ from rovermap.overlay import (
     placement_for,
     plan_tile,
 )
+from rovermap.overlay.plan import warm_kernel
 from rovermap.project import Project
 
 AREA = 200.0
@@ -406,7 +408,11 @@ def main(argv: list[str] | None = None) -> int:
                     help="also re-place the same pyramids at this many campaign seeds of the "
                     "layout and print full / exact-bound / culled distinct tiles over the "
                     "sequence's views (plans only)")
+    ap.add_argument("--python-plans", action="store_true",
+                    help="plan with the Python loop, not the compiled kernel (overlay/kernel.py)")
     a = ap.parse_args(argv)
+    if a.python_plans:
+        os.environ["ROVERMAP_OVERLAY_KERNEL"] = "0"
 
     t0 = time.perf_counter()
     if a.project:
@@ -481,6 +487,10 @@ def run(a: argparse.Namespace, proj: Project, src: str, t_gen: float) -> int:
     mask_bytes = sum((proj.tiles_dir / r["layer_id"] / "masks.npz").stat().st_size for r in rows)
     print(f"masks.npz: {mask_bytes / 1e6:.2f} MB for {len(rows)} mosaics "
           f"(loaded/built in {t_masks:.2f} s)")
+    t0 = time.perf_counter()
+    kernel = warm_kernel()  # what a server's preload does (numba: compiled once, then cached)
+    print(f"plan kernel     {'ready in %.2f s' % (time.perf_counter() - t0) if kernel else 'off'}"
+          f" ({'overlay/kernel.py' if kernel else 'the Python loop, --python-plans'})")
 
     settings = {"erosion": a.erosion, "mask_factor": a.mask_factor}
     centre = view_centre(positions)
@@ -571,17 +581,37 @@ def run(a: argparse.Namespace, proj: Project, src: str, t_gen: float) -> int:
         t0 = time.perf_counter()
         ov.plan(*t, stats=st)
         t_cold.append(time.perf_counter() - t0)
-    t_warm = []
+    t_hit, t_warm = [], []
+    for t in tiles:
+        t0 = time.perf_counter()
+        ov.plan(*t)
+        t_hit.append(time.perf_counter() - t0)
     for t in tiles:
         t0 = time.perf_counter()
         overlay_plan(proj, *t, positions, **settings)
         t_warm.append(time.perf_counter() - t0)
-    mc, mw = statistics.median(t_cold), statistics.median(t_warm)
+    mc, mh, mw = (statistics.median(t_cold), statistics.median(t_hit),
+                  statistics.median(t_warm))
+    # issue 5's 10x target is the cached *view* (below); this line has none
     print(f"planning/tile   uncached median {mc * 1e3:.2f} ms (mean "
-          f"{statistics.mean(t_cold) * 1e3:.2f}), cached (overlay_plan, incl. sync) median "
-          f"{mw * 1e3:.3f} ms: {mc / mw:.0f}x  (target >= 10x)")
+          f"{statistics.mean(t_cold) * 1e3:.2f}), cached median {mh * 1e3:.3f} ms: "
+          f"{mc / mh:.0f}x; overlay_plan cached, with a sync comparing every position and "
+          f"the JSON, {mw * 1e3:.3f} ms")
     print(f"                over {len(tiles)} map tiles: {st.candidates} candidates, "
           f"{st.fed} compared, {st.drawn} drawn")
+    if kernel:  # the same plans through the Python loop: identical, and its CPU time
+        cpu: dict[bool, float] = {}
+        plans: dict[bool, list[list[tuple[int, int, int, int]]]] = {}
+        for use in (False, True):
+            c0 = time.process_time()
+            plans[use] = [plan_tile(ov.index, ov.store, ov.grid.tile_bounds(*t),
+                                  ov.grid.resolution(t[0]), erosion=a.erosion, kernel=use)
+                        for t in tiles]
+            cpu[use] = (time.process_time() - c0) / len(tiles)
+        assert plans[True] == plans[False], "the kernel's plans differ from the Python loop's"
+        print(f"                CPU per uncached plan (masks loaded): kernel "
+              f"{cpu[True] * 1e3:.2f} ms, Python loop {cpu[False] * 1e3:.2f} ms: "
+              f"{cpu[False] / cpu[True]:.1f}x, the same plans")
     if first and again:
         by_key: dict[str, ViewResult] = {}
         pairs = []

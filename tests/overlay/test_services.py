@@ -123,7 +123,13 @@ def test_preload_in_the_background_and_off_by_environment(
     proj = _project(tmp_path, one_tile_mosaic)
     ov = Overlay(proj.tiles_dir, grid=GRID)
     monkeypatch.setenv("ROVERMAP_OVERLAY_PRELOAD", "0")
+    monkeypatch.setenv("ROVERMAP_OVERLAY_KERNEL", "0")
     assert ov.preload(proj) is None
+    monkeypatch.delenv("ROVERMAP_OVERLAY_KERNEL")
+    t = ov.preload(proj)                                        # the kernel still, no masks
+    assert t is not None
+    t.join(60)
+    assert ov.store.loads == 0 and plan_mod._KERNEL_READY.is_set()
     monkeypatch.delenv("ROVERMAP_OVERLAY_PRELOAD")
     build_masks(tmp_path / "tiles" / "mosaic-0")              # a masks file to preload
     t = ov.preload(proj)

@@ -11,7 +11,9 @@ Pipeline, per map tile of the overlay grid (:class:`MapGrid`):
 3. :mod:`.cache` -- masks precomputed per mosaic (``masks.npz`` beside ``pyramid.json``,
    :func:`build_masks`, LRU :class:`MaskStore`) and plans cached per map tile
    (:class:`OverlayCache`) with spatial invalidation.
-4. :mod:`.plan` -- :func:`plan_tile` (pure) and :func:`overlay_plan` (the server's entry).
+4. :mod:`.plan` -- :func:`plan_tile` (pure) and :func:`overlay_plan` (the server's entry);
+   :mod:`.kernel` -- the culling loop of a plan compiled with numba (the same plans; numba is
+   imported only when a server warms it up, :func:`~.plan.warm_kernel`).
 
 **Where it runs: on the server**, decided by ``benchmarks/overlay.py`` (320 synthetic mosaics
 of 30 m at 4 cm in 200 x 200 m, 1024 x 1024 px views, a loaded 2-core machine):
@@ -20,7 +22,9 @@ of 30 m at 4 cm in 200 x 200 m, 1024 x 1024 px views, a loaded 2-core machine):
   session 5's one-read masks and packed-row culling, 5.5 ms on average over the 137 map tiles
   of ``benchmarks/team.py``'s cold pass, quiet machine; since session 6's culling on
   big-integer bitsets, :class:`CoverageCuller`, 1.4 ms of plan work with the masks loaded,
-  2.5 ms before, load 2-6), a cached one 0.1-0.25 ms, and its JSON is about 1.2-1.7 KB;
+  2.5 ms before, load 2-6; since session 7's compiled loop, :mod:`.kernel`, 0.35 ms per cold
+  plan in process against 1.55-1.75 ms, load 0.5), a cached one 0.1-0.25 ms, and its JSON is about
+  1.2-1.7 KB;
 * culling in the browser would first need the masks of every mosaic in view: 2.1-2.3 MB of
   ``masks.npz`` for the sequence, half the 4.4 MB of tiles the culled client fetches in it and
   most of the 3.5 MB that culling saves, plus a JavaScript port of the pipeline running the

@@ -31,7 +31,7 @@ import threading
 import zipfile
 import zlib
 from collections import OrderedDict
-from collections.abc import Hashable, Mapping, Sequence
+from collections.abc import Callable, Hashable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -252,6 +252,12 @@ class MosaicMasks:
     _bits: dict[tuple[int, bool, int, int, int, int], int] = field(
         default_factory=dict, repr=False, compare=False)
     """Bitsets made by :meth:`bits`."""
+    _words: tuple[np.ndarray, np.ndarray, np.ndarray] | None = field(
+        default=None, repr=False, compare=False)
+    _levels: tuple[np.ndarray, dict[int, tuple[int, int, int]]] | None = field(
+        default=None, repr=False, compare=False)
+    derived: dict[Hashable, Any] = field(default_factory=dict, repr=False, compare=False)
+    """Data derived from these masks once and kept with them (:mod:`.kernel`'s rows)."""
 
     @classmethod
     def load(cls, path: Path) -> MosaicMasks:
@@ -341,6 +347,68 @@ class MosaicMasks:
                 self._bits.setdefault((i, sure, 1, 0, 0, n),
                                       int.from_bytes(buf[j * nb: (j + 1) * nb], "little"))
 
+    def words(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(may, sure, sure_row)`` for :mod:`.kernel`: the masks as rows of ``uint64`` words,
+        ``(k, cells, ceil(cells / 64))`` and ``(len(sure), cells, ...)``, bit ``b`` of word ``w``
+        of row ``r`` being cell ``(r, 64 w + b)`` (the bits past ``cells`` 0), and
+        :attr:`sure_row` as int32.  Made once (a warm-up, :meth:`MaskStore.preload`): for
+        ``cells`` a multiple of 64 the packed rows with each byte's bits reversed, in one C
+        call.  Thread-safe (two threads may make them; the first kept stays).
+
+        Examples
+        --------
+        >>> a = np.zeros((16, 16), bool); a[0, 1] = a[2, 15] = True
+        >>> m = MosaicMasks(Path("m"), 1, 16, {(0, 0, 0): 0}, np.packbits(a.ravel())[None],
+        ...                 np.zeros((0, 32), np.uint8), [-1], 0)
+        >>> may, sure, rows = m.words()
+        >>> may.shape, sure.shape, int(may[0, 0, 0]), int(may[0, 2, 0]), rows.tolist()
+        ((1, 16, 1), (0, 16, 1), 2, 32768, [-1])
+        """
+        got = self._words
+        if got is None:
+            n = self.cells
+            got = (_row_words(self.may, n), _row_words(self.sure, n),
+                   np.array(self.sure_row, dtype=np.int32).reshape(-1))
+            for a in got:
+                a.flags.writeable = False
+            if self._words is None:
+                self._words = got
+            got = self._words
+        return got
+
+    def levels(self) -> tuple[np.ndarray, dict[int, tuple[int, int, int]]]:
+        """The row in :attr:`may` of every tile, level by level, for :mod:`.kernel`: one
+        int32 array holding each level ``z``'s ``(ny, nx)`` table (-1 for tiles without data
+        or file, :attr:`rows`; ``nx``, ``ny`` one more than the largest column and row
+        present) from ``offset``, and ``{z: (offset, nx, ny)}``.  Made once.
+
+        Examples
+        --------
+        >>> m = MosaicMasks(Path("m"), 1, 16, {(0, 0, 0): 0, (1, 1, 0): -1, (1, 0, 1): 1},
+        ...                 np.zeros((2, 32), np.uint8), np.zeros((0, 32), np.uint8), [-1, -1], 0)
+        >>> a, at = m.levels()
+        >>> at, a.tolist()
+        ({0: (0, 1, 1), 1: (1, 2, 2)}, [0, -1, -1, 1, -1])
+        """
+        got = self._levels
+        if got is None:
+            size: dict[int, tuple[int, int]] = {}
+            for z, x, y in self.rows:
+                nx, ny = size.get(z, (0, 0))
+                size[z] = (max(nx, x + 1), max(ny, y + 1))
+            at: dict[int, tuple[int, int, int]] = {}
+            n = 0
+            for z in sorted(size):
+                at[z] = (n, *size[z])
+                n += size[z][0] * size[z][1]
+            a = np.full(n, -1, dtype=np.int32)
+            for (z, x, y), i in self.rows.items():
+                off, nx, _ = at[z]
+                a[off + y * nx + x] = i
+            a.flags.writeable = False
+            got = self._levels = (a, at)
+        return got
+
     def packed(self, z: int, x: int, y: int) -> tuple[np.ndarray, np.ndarray | None] | None:
         """``(may, sure)`` of a tile as packed bits (``np.packbits`` of the ``cells x cells``
         mask; ``sure`` None when it equals ``may``), None when it has no data or no file."""
@@ -349,6 +417,20 @@ class MosaicMasks:
             return None
         j = self.sure_row[i]
         return self.may[i], (None if j < 0 else self.sure[j])
+
+
+def _row_words(packed: np.ndarray, n: int) -> np.ndarray:
+    """Packed ``n x n`` masks (``np.packbits`` rows of :func:`build_masks`) as ``(k, n,
+    ceil(n / 64))`` uint64 row words, first cell in the low bit (:meth:`MosaicMasks.words`)."""
+    k, nw = packed.shape[0], -(-n // 64)
+    if n % 64 == 0 and packed.shape[1] == n * n // 8:
+        raw = np.frombuffer(packed.tobytes().translate(_REVERSED_BITS), dtype="<u8")
+    else:
+        cells = np.zeros((k, n, 64 * nw), dtype=np.uint8)
+        cells[..., :n] = np.unpackbits(packed, axis=1, count=n * n).reshape(k, n, n)
+        raw = np.packbits(cells, axis=-1, bitorder="little").view("<u8")
+    out: np.ndarray = np.ascontiguousarray(raw.astype(np.uint64, copy=False).reshape(k, n, nw))
+    return out
 
 
 class MaskStore:
@@ -368,6 +450,9 @@ class MaskStore:
         self.loads = 0
         self.builds = 0
         self.missing: set[Path] = set()
+        self.epoch = 0
+        """Counts the masks dropped (evicted or forgotten): while it stays, a mosaic's masks,
+        once given, stay what :meth:`for_mosaic` gives (what :mod:`.kernel` may keep)."""
 
     def masks(self, pyramid_dir: Path) -> MosaicMasks:
         while True:
@@ -396,6 +481,7 @@ class MaskStore:
                 self._lru[pyramid_dir] = m
                 while len(self._lru) > self.capacity:
                     self._lru.popitem(last=False)
+                    self.epoch += 1
             return m
         finally:
             with self._lock:
@@ -414,10 +500,12 @@ class MaskStore:
         except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile):
             return None  # unreadable: rebuilt
 
-    def preload(self, pyramid_dirs: Sequence[Path]) -> int:
+    def preload(self, pyramid_dirs: Sequence[Path],
+                prepare: Callable[[MosaicMasks], Any] = MosaicMasks.prepare_bits) -> int:
         """Load the masks files of ``pyramid_dirs`` (at most :attr:`capacity`) that exist and
-        are not older than their pyramid, with their bitsets (:meth:`MosaicMasks.prepare_bits`);
-        return how many were loaded.  A warm-up, e.g. in a
+        are not older than their pyramid, each followed by ``prepare(masks)``: by default
+        the bitsets of the Python loop (:meth:`MosaicMasks.prepare_bits`), for the plan kernel
+        its rows (:func:`~.kernel.prepare`); return how many were loaded.  A warm-up, e.g. in a
         background thread at server start (:meth:`~.plan.Overlay.preload`): plans asked for
         meanwhile load what they need themselves, each file once (:meth:`masks`); missing
         or stale files are left to them (building one decodes every tile of its pyramid)."""
@@ -427,7 +515,7 @@ class MaskStore:
                 if self._known(d) or (d / MASKS_NAME).stat().st_mtime_ns \
                         < (d / "pyramid.json").stat().st_mtime_ns:
                     continue
-                self.masks(d).prepare_bits()
+                prepare(self.masks(d))
                 n += 1
             except (OSError, RovermapError):  # gone or bad meanwhile: a plan will say so
                 continue
@@ -435,7 +523,28 @@ class MaskStore:
 
     def forget(self, pyramid_dir: Path) -> None:
         with self._lock:
-            self._lru.pop(pyramid_dir, None)
+            if self._lru.pop(pyramid_dir, None) is not None:
+                self.epoch += 1
+
+    @property
+    def full(self) -> bool:
+        """Whether the next masks loaded will drop the least recently used."""
+        return len(self._lru) >= self.capacity
+
+    def loaded(self, mosaic: PlacedMosaic) -> MosaicMasks | None:
+        """The mosaic's masks if they are in memory (nothing loaded, nothing marked used)."""
+        return self._lru.get(mosaic.pyramid_dir) if mosaic.pyramid_dir is not None else None
+
+    def touch(self, mosaics: Sequence[PlacedMosaic]) -> None:
+        """Mark the masks of ``mosaics`` as just used (least recently used are dropped
+        first): what :meth:`for_mosaic` does, for masks a caller kept (:mod:`.kernel`, which
+        calls it once the store is :attr:`full`: before, the order decides nothing)."""
+        with self._lock:
+            lru = self._lru
+            for m in mosaics:
+                d = m.pyramid_dir
+                if d is not None and d in lru:
+                    lru.move_to_end(d)
 
     def _known(self, pyramid_dir: Path) -> bool:
         with self._lock:

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Hashable, Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -126,19 +126,22 @@ class PlacedMosaic:
     def level(self, map_resolution: float, z_choice: ZChoice = "finer"
               ) -> tuple[int, float, float, float, int, int]:
         """``(mz, s, x0, y1, nx, ny)`` at map resolution ``m``: the level to draw
-        (:func:`choose_level`), its tile span ``s`` in metres, the placed top-left corner
-        ``(x0, y1)`` and its tile columns and rows (:func:`level_tiles`); computed once per
-        resolution, with the same operations as :func:`mosaic_tile_range`."""
+        (:func:`choose_level`) and :meth:`level_at` of it; computed once per resolution."""
         key = (map_resolution, z_choice)
         got = self._levels.get(key)
         if got is None:
-            info = self.info
-            mz = choose_level(info, map_resolution, z_choice)
-            r = float(info["resolution"]) * 2 ** (int(info["max_zoom"]) - mz)
-            got = self._levels[key] = (
-                mz, int(info["tile_size"]) * r, self.position[0] + float(info["extent"][0]),
-                self.position[1] + float(info["extent"][3]), *level_tiles(info, mz))
+            got = self._levels[key] = self.level_at(
+                choose_level(self.info, map_resolution, z_choice))
         return got
+
+    def level_at(self, mz: int) -> tuple[int, float, float, float, int, int]:
+        """``(mz, s, x0, y1, nx, ny)``: level ``mz``, its tile span ``s`` in metres, the placed
+        top-left corner ``(x0, y1)`` and its tile columns and rows (:func:`level_tiles`), with
+        the same operations as :func:`mosaic_tile_range`."""
+        info = self.info
+        r = float(info["resolution"]) * 2 ** (int(info["max_zoom"]) - mz)
+        return (mz, int(info["tile_size"]) * r, self.position[0] + float(info["extent"][0]),
+                self.position[1] + float(info["extent"][3]), *level_tiles(info, mz))
 
     @property
     def max_zoom(self) -> int:
@@ -160,6 +163,30 @@ class PlacedMosaic:
         return (self.point, self.layer_id, self.draw_order,
                 round(self.position[0], 6), round(self.position[1], 6),
                 hash(json.dumps(self.info, sort_keys=True, default=str)))
+
+
+def round9(a: np.ndarray) -> np.ndarray:
+    """``round(x, 9)`` of every element, as Python's correctly rounded ``round`` gives it (the
+    tile edges of :func:`mosaic_tile_bounds`), vectorised: ``N / 1e9`` with ``N`` the integer
+    nearest ``x * 10**9`` (ties to even), which Python's ``round`` also converts back
+    correctly rounded.  ``p = fl(x * 1e9)`` is within half an ulp of ``x * 10**9``, so
+    ``rint(p)`` is ``N`` unless ``p`` lies within an ulp of a half-integer (or beyond
+    ``2**52``): those few elements take Python's ``round``.
+
+    Examples
+    --------
+    >>> x = np.array([0.1 + 0.2, -4.76, 2.5e-9, 1.0000000005, 12345.678901234])
+    >>> round9(x).tolist() == [round(v, 9) for v in x.tolist()]
+    True
+    """
+    x = np.asarray(a, dtype=np.float64)
+    p = x * 1e9
+    out = np.rint(p) / 1e9
+    near = ~(np.abs(p - np.floor(p) - 0.5) > np.spacing(np.abs(p))) | ~(np.abs(p) < 2.0**52)
+    if near.any():
+        flat, ok = out.reshape(-1), near.reshape(-1)
+        flat[ok] = [round(v, 9) for v in x.reshape(-1)[ok].tolist()]
+    return out
 
 
 def check_info(info: Mapping[str, Any], where: str = "pyramid.json") -> None:
@@ -296,34 +323,49 @@ class MosaicIndex:
         self.mosaics: list[PlacedMosaic] = sorted(mosaics, key=lambda m: (m.draw_order, m.point))
         self.by_point: dict[int, PlacedMosaic] = {m.point: m for m in self.mosaics}
         b = np.array([m.bounds for m in self.mosaics], dtype=np.float64).reshape(-1, 4)
-        self._boxes = b
+        self.boxes = b
+        """The placed extents of :attr:`mosaics`, ``(n, 4)`` (:attr:`PlacedMosaic.bounds`)."""
         self._tree = shapely.STRtree(shapely.box(b[:, 0], b[:, 1], b[:, 2], b[:, 3]))
+        self.derived: dict[Hashable, Any] = {}
+        """Data derived from this index once and kept with it (:mod:`.kernel`'s tables)."""
 
     def __len__(self) -> int:
         return len(self.mosaics)
 
     def query(self, b: Bounds) -> list[PlacedMosaic]:
+        m = self.mosaics
+        return [m[i] for i in self.query_ids(b).tolist()]
+
+    def query_ids(self, b: Bounds) -> np.ndarray:
+        """:meth:`query` as the (ascending) positions in :attr:`mosaics` of the hits."""
         if len(self.mosaics) < self.TREE_FROM:
-            return self.query_brute(b)
-        return self.query_tree(b)
+            return self._ids_brute(b)
+        return self._ids_tree(b)
 
     def query_tree(self, b: Bounds) -> list[PlacedMosaic]:
         """:meth:`query` through the STRtree."""
-        hits = np.sort(self._tree.query(shapely.box(*b)))
-        if len(hits) == 0:
-            return []
-        # STRtree answers "intersects", which includes touching edges: keep shared area only.
-        x = self._boxes[hits]
-        ok = (x[:, 0] < b[2]) & (b[0] < x[:, 2]) & (x[:, 1] < b[3]) & (b[1] < x[:, 3])
         m = self.mosaics
-        return [m[i] for i in hits[ok].tolist()]
+        return [m[i] for i in self._ids_tree(b).tolist()]
 
     def query_brute(self, b: Bounds) -> list[PlacedMosaic]:
         """:meth:`query` by testing every box at once."""
-        x = self._boxes
-        ok = (x[:, 0] < b[2]) & (b[0] < x[:, 2]) & (x[:, 1] < b[3]) & (b[1] < x[:, 3])
         m = self.mosaics
-        return [m[i] for i in np.flatnonzero(ok).tolist()]
+        return [m[i] for i in self._ids_brute(b).tolist()]
+
+    def _ids_tree(self, b: Bounds) -> np.ndarray:
+        hits = np.sort(self._tree.query(shapely.box(*b)))
+        if len(hits) == 0:
+            return np.zeros(0, dtype=np.intp)
+        # STRtree answers "intersects", which includes touching edges: keep shared area only.
+        x = self.boxes[hits]
+        ok = (x[:, 0] < b[2]) & (b[0] < x[:, 2]) & (x[:, 1] < b[3]) & (b[1] < x[:, 3])
+        out: np.ndarray = hits[ok].astype(np.intp, copy=False)
+        return out
+
+    def _ids_brute(self, b: Bounds) -> np.ndarray:
+        x = self.boxes
+        ok = (x[:, 0] < b[2]) & (b[0] < x[:, 2]) & (x[:, 1] < b[3]) & (b[1] < x[:, 3])
+        return np.flatnonzero(ok)
 
 
 def candidate_tiles(index: MosaicIndex, b: Bounds, map_resolution: float,

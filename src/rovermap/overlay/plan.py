@@ -3,7 +3,8 @@
 :func:`plan_tile` is the pure pipeline: candidates from the footprint index
 (:mod:`.index`), their masks from a mask source (:mod:`.cache`), fed top-most first to a
 :class:`~.cull.CoverageCuller`; the tiles it keeps are returned in draw order (bottom first),
-and a client draws exactly those.
+and a client draws exactly those.  Once compiled (:func:`warm_kernel`), the same loop runs as
+machine code (:mod:`.kernel`: the same plans for a fifth to a tenth of the CPU time).
 
 :class:`Overlay` holds the state of one project (index, masks, cached plans), and
 :func:`overlay_plan` is the one function the server calls for ``GET /api/overlay?z=&x=&y=``.
@@ -13,6 +14,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import logging
 import math
 import os
 import threading
@@ -44,6 +46,7 @@ if TYPE_CHECKING:
     from ..project import Project
 
 T = TypeVar("T")
+_log = logging.getLogger(__name__)
 PlanEntry = tuple[int, int, int, int]
 """A mosaic tile to draw: (point, mz, mx, my)."""
 
@@ -53,7 +56,11 @@ WITHOUT_CACHE = 4096
 """Plans kept for the location being dragged (:meth:`Overlay.plan` ``without``)."""
 PLANS_AT_ONCE = max(1, int(os.environ.get("ROVERMAP_OVERLAY_PLANS_AT_ONCE", "1") or 1))
 """Uncached plans computed at the same time by one :class:`Overlay` (:meth:`Overlay.plan`),
-and the threads of :meth:`Overlay.run`."""
+and the threads of :meth:`Overlay.run`.  One: the compiled loop (:mod:`.kernel`) lets the
+interpreter lock go, but it is under half of a plan's work; two threads planned
+``benchmarks/team.py``'s 137 map tiles in 50-51 ms instead of 54-56 ms (in process, masks
+loaded, load 0.6) for 20-25 % more CPU time, taken from a server's event loop, which runs
+meanwhile anyway while the one thread is in the compiled loop."""
 
 
 class MaskSource(Protocol):
@@ -80,9 +87,11 @@ def plan_tile(index: MosaicIndex, masks: MaskSource, map_tile_bounds: Bounds,
               map_resolution: float, *, z_choice: ZChoice = "finer",
               erosion: int = DEFAULT_EROSION, cull: bool = True, tile_size: int = 256,
               stats: PlanStats | None = None,
-              hits: Sequence[PlacedMosaic] | None = None) -> list[PlanEntry]:
+              hits: Sequence[PlacedMosaic] | None = None, hit_ids: np.ndarray | None = None,
+              kernel: bool | None = None) -> list[PlanEntry]:
     """The mosaic tiles to draw in one map tile, bottom first (``hits``: what
-    ``index.query(map_tile_bounds)`` answers, when the caller has asked it).
+    ``index.query(map_tile_bounds)`` answers, when the caller has asked it, and ``hit_ids``
+    what ``index.query_ids`` does).
 
     Candidates are the level-``mz`` tiles (``mz`` by :func:`~.index.choose_level`) of every
     mosaic whose placed footprint meets the map tile.  Going top-most first, tile ``T`` with
@@ -90,6 +99,12 @@ def plan_tile(index: MosaicIndex, masks: MaskSource, map_tile_bounds: Bounds,
     the masks drawn so far and ``E_k`` erosion by a ``k x k`` square (``k = erosion``); stop once
     ``C`` covers the map tile.  The drawn list is then reversed into draw order.  With
     ``cull=False``: every candidate with data, bottom first (the reference rendering).
+
+    A source with ``for_mosaic`` (:class:`~.cache.MaskStore`) is culled by the compiled loop
+    of :mod:`.kernel` once it is ready in this process (:func:`warm_kernel`; ``kernel=True``:
+    compile it now if need be, ``False``: never; erosions up to 64), any other by the loop
+    below (the reference of the kernel: both give the same plans,
+    tests/overlay/test_kernel.py).
 
     Examples
     --------
@@ -115,7 +130,16 @@ def plan_tile(index: MosaicIndex, masks: MaskSource, map_tile_bounds: Bounds,
         return out
     bx0, by0, bx1, by1 = map_tile_bounds
     if hits is None:
-        hits = index.query(map_tile_bounds)
+        hit_ids = index.query_ids(map_tile_bounds)
+        hits = [index.mosaics[i] for i in hit_ids.tolist()]
+    for_mosaic = getattr(masks, "for_mosaic", None)
+    if for_mosaic is not None and erosion <= 64 and (
+            _KERNEL_READY.is_set() if kernel is None else kernel and warm_kernel(force=True)):
+        ids = hit_ids if hit_ids is not None else _ids_of(index, hits)
+        if ids is not None:
+            from .kernel import plan_hits
+            return plan_hits(index, masks, map_tile_bounds, map_resolution, z_choice,
+                             erosion, tile_size, hits, ids, stats)
 
     def tile_range(m: PlacedMosaic) -> tuple[int, float, float, float, int, int, int, int]:
         """mosaic_tile_range, inlined (the same operations on the same floats)."""
@@ -131,7 +155,6 @@ def plan_tile(index: MosaicIndex, masks: MaskSource, map_tile_bounds: Bounds,
             st.candidates += max(0, r[5] - r[4] + 1) * max(0, r[7] - r[6] + 1)
     culler = CoverageCuller((tile_size, tile_size), erosion)
     chosen: list[PlanEntry] = []
-    for_mosaic = getattr(masks, "for_mosaic", None)
     mres = map_resolution
     span, uncovered, feed_masks = culler.span, culler.uncovered, culler.feed_masks_at
     for m in reversed(hits):
@@ -176,6 +199,43 @@ def plan_tile(index: MosaicIndex, masks: MaskSource, map_tile_bounds: Bounds,
     chosen.reverse()
     st.drawn += len(chosen)
     return chosen
+
+
+def _ids_of(index: MosaicIndex, hits: Sequence[PlacedMosaic]) -> np.ndarray | None:
+    """The positions of ``hits`` in ``index.mosaics``; None when one is not there."""
+    pos: dict[int, int] | None = index.derived.get("positions")
+    if pos is None:
+        pos = index.derived["positions"] = {id(m): k for k, m in enumerate(index.mosaics)}
+    ids = [pos.get(id(m), -1) for m in hits]
+    return None if -1 in ids else np.array(ids, dtype=np.intp)
+
+
+_KERNEL_READY = threading.Event()
+_KERNEL_LOCK = threading.Lock()
+
+
+def kernel_enabled() -> bool:
+    """Whether plans may use :mod:`.kernel` (``$ROVERMAP_OVERLAY_KERNEL`` not ``0``)."""
+    return os.environ.get("ROVERMAP_OVERLAY_KERNEL", "1") != "0"
+
+
+def warm_kernel(force: bool = False) -> bool:
+    """Make :mod:`.kernel` ready: numba compiles it, or loads it from its cache beside the
+    module (``cache=True``), on a tiny plan, once per process; from then on
+    :func:`plan_tile` uses it.  Returns whether it is ready; ``force``: even when
+    :func:`kernel_enabled` says no.  Numba is imported only here (about 0.3 s), not with
+    :mod:`rovermap.overlay`.  :meth:`Overlay.preload` calls it in its background thread, so
+    that requests never wait for a compilation: until it is done they take the Python loop."""
+    if not (force or kernel_enabled()):
+        return False
+    if not _KERNEL_READY.is_set():
+        with _KERNEL_LOCK:
+            if not _KERNEL_READY.is_set():
+                from .kernel import warm_up
+
+                warm_up()
+                _KERNEL_READY.set()
+    return True
 
 
 PositionsLike = Mapping[int, Sequence[float]] | np.ndarray | Sequence[Sequence[float]]
@@ -291,13 +351,15 @@ class Overlay:
             if without is not None and without in index.by_point:
                 drag = self._without_state(int(without))
                 index = drag[2]
-                hits = index.query(b)
+                ids = index.query_ids(b)
+                hits = [index.mosaics[i] for i in ids.tolist()]
                 sig = tuple(m.signature for m in hits)
                 got = drag[3].get(key)
                 if got is not None and got[0] == sig:
                     return got[1], True
             else:
-                hits = index.query(b)
+                ids = index.query_ids(b)
+                hits = [index.mosaics[i] for i in ids.tolist()]
                 sig = tuple(m.signature for m in hits)
                 cached = self.cache.get(key, sig)
                 if cached is not None:
@@ -316,7 +378,8 @@ class Overlay:
             with self._compute:
                 plan = plan_tile(index, self.masks, b, self.grid.resolution(z),
                                  z_choice=self.z_choice, erosion=self.erosion,
-                                 tile_size=self.grid.tile_size, stats=stats, hits=hits)
+                                 tile_size=self.grid.tile_size, stats=stats, hits=hits,
+                                 hit_ids=ids)
             mine.plan = plan
             with self._lock:
                 if drag is None:
@@ -375,18 +438,34 @@ class Overlay:
         return url
 
     def preload(self, project: Project) -> threading.Thread | None:
-        """Start loading the masks of ``project``'s mosaics in a background thread (a
-        warm-up at server start: the server answers meanwhile, and a plan asked for before
-        its masks are in loads them itself, :meth:`MaskStore.preload`); returns the thread,
-        or None when ``$ROVERMAP_OVERLAY_PRELOAD`` is ``0``.
+        """Start the warm-up of a server in a background thread and return it: make the plan
+        kernel ready (:func:`warm_kernel`), then load the masks of ``project``'s mosaics
+        (:meth:`MaskStore.preload`).  The server answers meanwhile: plans take the Python
+        loop until the kernel is ready, and a plan asked for before its masks are in loads
+        them itself.  ``$ROVERMAP_OVERLAY_PRELOAD=0``: no masks (the kernel still); None when
+        there is nothing to do (that, and ``$ROVERMAP_OVERLAY_KERNEL=0``).
 
         ``benchmarks/team.py`` (cold plans) measures a fresh server with and without it."""
-        if os.environ.get("ROVERMAP_OVERLAY_PRELOAD", "1") == "0":
+        masks = os.environ.get("ROVERMAP_OVERLAY_PRELOAD", "1") != "0"
+        if not masks and not kernel_enabled():
             return None
         tiles = Path(project.tiles_dir)
-        dirs = [_layer(r).folder(tiles) for r in project.mosaics()]
-        t = threading.Thread(target=self.store.preload, args=(dirs,), daemon=True,
-                             name="rovermap-overlay-preload")
+        dirs = [_layer(r).folder(tiles) for r in project.mosaics()] if masks else []
+
+        def run() -> None:
+            try:
+                ready = warm_kernel()
+            except Exception:  # numba broken: plans keep the Python loop
+                _log.exception("overlay: the plan kernel failed to compile")
+                ready = False
+            if dirs and ready:
+                from .kernel import prepare
+
+                self.store.preload(dirs, prepare)
+            elif dirs:
+                self.store.preload(dirs)
+
+        t = threading.Thread(target=run, daemon=True, name="rovermap-overlay-preload")
         t.start()
         return t
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import gc
 import json
 import math
 import threading
@@ -683,6 +684,10 @@ def create_app(settings: Settings) -> Any:
         preload = app.state.site.overlay().preload(project)
         if preload is not None:
             await asyncio.to_thread(preload.join, PRELOAD_WAIT_SECONDS)
+        # what start-up made lives as long as the process: out of the collector's sight, a
+        # full collection takes well under a millisecond instead of 44-47 ms (137k objects,
+        # 80k of them numba's, which compiled the plan kernel; 14 ms without numba)
+        gc.freeze()
         # PostgreSQL connections opened before the first requests need them (db/postgres.py)
         warm = asyncio.create_task(asyncio.to_thread(project.warm, WARM_CONNECTIONS))
         stop = threading.Event()
