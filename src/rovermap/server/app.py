@@ -641,6 +641,21 @@ def _overlay(request: Request) -> Response:
 # -- front end: src/rovermap/server/frontend.py (the built bundle, from the package) --------
 
 
+_FROZEN = threading.Event()
+
+
+def _freeze_start_up() -> None:
+    """Once per process, after the first app's start-up: what start-up made lives as long as
+    the process, so it goes out of the collector's sight (``gc.freeze``).  A full collection
+    then takes well under a millisecond instead of 44-47 ms (137k objects, 80k of them
+    numba's, which loaded the plan kernel; 14 ms without numba), a pause every request in
+    flight would wait for.  Later apps in the same process (tests) do not freeze again: what
+    they leave behind can still be collected."""
+    if not _FROZEN.is_set():
+        _FROZEN.set()
+        gc.freeze()
+
+
 def create_app(settings: Settings) -> Any:
     """The ASGI app for the project folder ``settings.data``."""
     project = Project(settings.data, create=True)
@@ -684,10 +699,7 @@ def create_app(settings: Settings) -> Any:
         preload = app.state.site.overlay().preload(project)
         if preload is not None:
             await asyncio.to_thread(preload.join, PRELOAD_WAIT_SECONDS)
-        # what start-up made lives as long as the process: out of the collector's sight, a
-        # full collection takes well under a millisecond instead of 44-47 ms (137k objects,
-        # 80k of them numba's, which compiled the plan kernel; 14 ms without numba)
-        gc.freeze()
+        _freeze_start_up()
         # PostgreSQL connections opened before the first requests need them (db/postgres.py)
         warm = asyncio.create_task(asyncio.to_thread(project.warm, WARM_CONNECTIONS))
         stop = threading.Event()
