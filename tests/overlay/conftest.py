@@ -51,3 +51,51 @@ def one_tile_mosaic(tmp_path: Path) -> Callable[..., tuple[Path, dict[str, Any]]
         return d, info
 
     return make
+
+
+def masks_of(tiles: dict[tuple[int, int, int], tuple[np.ndarray, np.ndarray]], n: int
+             ) -> Any:
+    """The :class:`~rovermap.overlay.cache.MosaicMasks` of one mosaic's ``(may, sure)``
+    boolean ``n x n`` masks per tile, packed as ``masks.npz`` holds them (a sure mask stored
+    only where it differs from the may mask)."""
+    from rovermap.overlay.cache import MosaicMasks
+
+    nb = -(-n * n // 8)
+    sure: list[np.ndarray] = []
+    sure_row: list[int] = []
+    for a, s in tiles.values():
+        sure_row.append(-1 if np.array_equal(a, s) else len(sure))
+        if sure_row[-1] >= 0:
+            sure.append(np.packbits(s.ravel()))
+    return MosaicMasks(Path("memory"), 1, n, {k: i for i, k in enumerate(tiles)},
+                       np.array([np.packbits(a.ravel()) for a, _ in tiles.values()],
+                                np.uint8).reshape(-1, nb),
+                       np.array(sure, np.uint8).reshape(-1, nb), sure_row, 0)
+
+
+def blob_tiles(blob: np.ndarray, info: dict[str, Any], n: int, rng: np.random.Generator, *,
+               keep_empty: bool, rims: bool = True
+               ) -> dict[tuple[int, int, int], tuple[np.ndarray, np.ndarray]]:
+    """The ``(may, sure)`` masks of the ``n``-cell tiles of a 3-level mosaic whose finest
+    level is the boolean ``blob``: 5 % of the tiles have no file (and the empty ones, unless
+    ``keep_empty``); with ``rims``, half have a semi-transparent rim (may but not sure)."""
+    from scipy import ndimage
+
+    from rovermap.overlay.index import level_tiles
+
+    tiles: dict[tuple[int, int, int], tuple[np.ndarray, np.ndarray]] = {}
+    for z in range(3):
+        lv = blob[:: 2 ** (2 - z), :: 2 ** (2 - z)]
+        nx, ny = level_tiles(info, z)
+        for ty in range(ny):
+            for tx in range(nx):
+                a = np.zeros((n, n), bool)
+                part = lv[ty * n:(ty + 1) * n, tx * n:(tx + 1) * n]
+                a[:part.shape[0], :part.shape[1]] = part
+                if (not keep_empty and not a.any()) or rng.random() < 0.05:
+                    continue  # no tile file
+                s = a.copy()
+                if rng.random() < 0.5 and rims:
+                    s &= ndimage.binary_erosion(a, border_value=1)
+                tiles[(z, tx, ty)] = (a, s)
+    return tiles

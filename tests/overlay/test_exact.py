@@ -40,11 +40,10 @@ from rovermap.overlay.index import (
     MosaicIndex,
     PlacedMosaic,
     candidate_tiles,
-    level_tiles,
 )
 from rovermap.overlay.plan import plan_tile
 
-from .conftest import rgba, write_pyramid
+from .conftest import blob_tiles, masks_of, rgba, write_pyramid
 
 N = 16  # tile size of the generated mosaics (a multiple of 8: packed rows are whole bytes)
 Masks = dict[tuple[int, int, int], tuple[np.ndarray, np.ndarray]]
@@ -101,17 +100,8 @@ class MemoryMasks:
         return self.kept[m.point]
 
     def _make(self, m: PlacedMosaic) -> MosaicMasks:
-        tiles = self.masks[m.point]
-        rows = {k: i for i, k in enumerate(tiles)}
-        may = np.array([np.packbits(a.ravel()) for a, _ in tiles.values()]).reshape(-1, N * N // 8)
-        sure: list[np.ndarray] = []
-        sure_row: list[int] = []
-        for a, s in tiles.values():
-            sure_row.append(-1 if np.array_equal(a, s) else len(sure))
-            if sure_row[-1] >= 0:
-                sure.append(np.packbits(s.ravel()))
-        return MosaicMasks(Path("memory"), 1, N, rows, may,
-                           np.array(sure, np.uint8).reshape(-1, N * N // 8), sure_row, 0)
+        made: MosaicMasks = masks_of(self.masks[m.point], N)
+        return made
 
 
 def scene(seed: int) -> tuple[MosaicIndex, dict[int, Masks]]:
@@ -131,27 +121,11 @@ def scene(seed: int) -> tuple[MosaicIndex, dict[int, Masks]]:
             pos = np.round(pos / res) * res + np.array([w % 2, h % 2]) * res / 2
         elif kind == 2:    # half a map pixel off, up to float noise
             pos = np.round(pos / res) * res + res / 4 + rng.choice([-1e-12, 0, 1e-12], 2)
-        tiles: Masks = {}
         yy, xx = np.mgrid[0:h, 0:w]
         blob = (((xx - w / 2) / (w / 2)) ** 2 + ((yy - h / 2) / (h / 2)) ** 2
                 < rng.uniform(0.5, 1.3))
         blob &= rng.random((h, w)) > rng.uniform(0, 0.15)
-        for z in range(3):
-            k = 2 ** (2 - z)
-            lv = blob[::k, ::k]
-            nx, ny = level_tiles(info, z)
-            for ty in range(ny):
-                for tx in range(nx):
-                    a = np.zeros((N, N), bool)
-                    part = lv[ty * N:(ty + 1) * N, tx * N:(tx + 1) * N]
-                    a[:part.shape[0], :part.shape[1]] = part
-                    if not a.any() or rng.random() < 0.05:
-                        continue
-                    s = a.copy()
-                    if rng.random() < 0.5:   # a semi-transparent rim: may but not sure
-                        s &= ndimage.binary_erosion(a, border_value=1)
-                    tiles[(z, tx, ty)] = (a, s)
-        masks[p] = tiles
+        masks[p] = blob_tiles(blob, info, N, rng, keep_empty=False)
         order = int(rng.integers(0, 50))
         mosaics.append(PlacedMosaic(p, f"m{p}", info, order, (float(pos[0]), float(pos[1]))))
     return MosaicIndex(mosaics), masks

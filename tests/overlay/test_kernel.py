@@ -21,15 +21,14 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from scipy import ndimage
 
 from rovermap.overlay import kernel
 from rovermap.overlay.cache import MaskStore, MosaicMasks, build_masks
 from rovermap.overlay.cull import sample_indices
-from rovermap.overlay.index import MapGrid, MosaicIndex, PlacedMosaic, level_tiles, round9
+from rovermap.overlay.index import MapGrid, MosaicIndex, PlacedMosaic, round9
 from rovermap.overlay.plan import PlanStats, plan_tile, warm_kernel
 
-from .conftest import rgba, write_pyramid
+from .conftest import blob_tiles, masks_of, rgba, write_pyramid
 
 Masks = dict[tuple[int, int, int], tuple[np.ndarray, np.ndarray]]
 
@@ -65,19 +64,7 @@ class Memory:
         if m.point in self.none:
             return None
         if m.point not in self.made:
-            tiles, n = self.masks[m.point], self.n
-            nb = -(-n * n // 8)
-            sure: list[np.ndarray] = []
-            sure_row: list[int] = []
-            for a, s in tiles.values():
-                sure_row.append(-1 if np.array_equal(a, s) else len(sure))
-                if sure_row[-1] >= 0:
-                    sure.append(np.packbits(s.ravel()))
-            self.made[m.point] = MosaicMasks(
-                Path("memory"), 1, n, {k: i for i, k in enumerate(tiles)},
-                np.array([np.packbits(a.ravel()) for a, _ in tiles.values()],
-                         np.uint8).reshape(-1, nb),
-                np.array(sure, np.uint8).reshape(-1, nb), sure_row, 0)
+            self.made[m.point] = masks_of(self.masks[m.point], self.n)
         return self.made[m.point]
 
 
@@ -105,22 +92,7 @@ def scene(seed: int, n: int, full: bool = False) -> tuple[MosaicIndex, dict[int,
         blob &= rng.random((h, w)) > rng.uniform(0, 0.15)
         if full:
             blob[:] = True
-        tiles: Masks = {}
-        for z in range(3):
-            lv = blob[:: 2 ** (2 - z), :: 2 ** (2 - z)]
-            nx, ny = level_tiles(info, z)
-            for ty in range(ny):
-                for tx in range(nx):
-                    a = np.zeros((n, n), bool)
-                    part = lv[ty * n:(ty + 1) * n, tx * n:(tx + 1) * n]
-                    a[:part.shape[0], :part.shape[1]] = part
-                    if rng.random() < 0.05:
-                        continue                             # no tile file
-                    s = a.copy()
-                    if rng.random() < 0.5 and not full:      # may but not sure
-                        s &= ndimage.binary_erosion(a, border_value=1)
-                    tiles[(z, tx, ty)] = (a, s)              # (possibly empty)
-        masks[p] = tiles
+        masks[p] = blob_tiles(blob, info, n, rng, keep_empty=True, rims=not full)
         mosaics.append(PlacedMosaic(p, f"m{p}", info, int(rng.integers(0, 50)),
                                     (float(pos[0]), float(pos[1]))))
     return MosaicIndex(mosaics), masks

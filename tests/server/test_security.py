@@ -193,20 +193,26 @@ def _users_cli(site: tuple[str, Path, str | None] | Path, *args: str,
 def team_site(request, tmp_path_factory) -> Iterator[tuple[str, Path, str | None]]:
     """A served project with three accounts, on each backend: (url, folder, database URL)."""
     with contextlib.ExitStack() as stack:
-        db = None if request.param == "sqlite" else stack.enter_context(pg_url())
         root = tmp_path_factory.mktemp("team") / "site"
-        if db is None:
-            make_project(root).close()
-        else:
-            p = Project(root, db=db)
-            _fill(p)
-            p.close()
+        db = _site(stack, request.param, root)
         for name, role in (("vera", "viewer"), ("eddie", "editor"), ("ada", "admin")):
             r = _users_cli((root.as_posix(), root, db), "add", name, "--role", role,
                            stdin=PASSWORD + "\n")
             assert r.returncode == 0, r.stderr
         url = stack.enter_context(serving(root, *(("--db", db) if db else ())))
         yield url, root, db
+
+
+def _site(stack: contextlib.ExitStack, backend: str, root: Path) -> str | None:
+    """``make_project``'s site at ``root`` on ``backend``; its database URL (None: SQLite)."""
+    db = None if backend == "sqlite" else stack.enter_context(pg_url())
+    if db is None:
+        make_project(root).close()
+    else:
+        p = Project(root, db=db)
+        _fill(p)
+        p.close()
+    return db
 
 
 def _fill(p: Project) -> None:
@@ -294,14 +300,8 @@ def test_a_logout_holds_on_every_server_at_once(tmp_path, backend):
     account removed by the CLI, are refused by the other as soon as its poller sees the
     accounts' counter move, not an hour later."""
     with contextlib.ExitStack() as stack:
-        db = None if backend == "sqlite" else stack.enter_context(pg_url())
         root = tmp_path / "site"
-        if db is None:
-            make_project(root).close()
-        else:
-            p = Project(root, db=db)
-            _fill(p)
-            p.close()
+        db = _site(stack, backend, root)
         site = (root.as_posix(), root, db)
         for name in ("eddie", "ed2"):
             assert _users_cli(site, "add", name, "--role", "editor",
