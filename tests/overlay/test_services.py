@@ -126,10 +126,8 @@ def test_preload_in_the_background_and_off_by_environment(
     monkeypatch.setenv("ROVERMAP_OVERLAY_KERNEL", "0")
     assert ov.preload(proj) is None
     monkeypatch.delenv("ROVERMAP_OVERLAY_KERNEL")
-    t = ov.preload(proj)                                        # the kernel still, no masks
-    assert t is not None
-    t.join(60)
-    assert ov.store.loads == 0 and plan_mod._KERNEL_READY.is_set()
+    assert ov.preload(proj) is None                             # the kernel still, no masks
+    assert plan_mod.warm_kernel_soon().wait(60) and ov.store.loads == 0
     monkeypatch.delenv("ROVERMAP_OVERLAY_PRELOAD")
     build_masks(tmp_path / "tiles" / "mosaic-0")              # a masks file to preload
     t = ov.preload(proj)

@@ -238,6 +238,28 @@ def warm_kernel(force: bool = False) -> bool:
     return True
 
 
+def warm_kernel_soon() -> threading.Event:
+    """Start :func:`warm_kernel` in a background thread, once per process (unless
+    ``$ROVERMAP_OVERLAY_KERNEL`` is ``0``); returns the event set once the kernel is ready
+    (a server waits a little for it: loading it from numba's cache takes about 0.6 s, a
+    first compilation about 7 s, which it does not wait for)."""
+    global _WARMING
+    with _KERNEL_LOCK:
+        if _WARMING is None and kernel_enabled() and not _KERNEL_READY.is_set():
+            def run() -> None:
+                try:
+                    warm_kernel()
+                except Exception:  # numba broken: plans keep the Python loop
+                    _log.exception("overlay: the plan kernel failed to compile")
+
+            _WARMING = threading.Thread(target=run, daemon=True, name="rovermap-kernel")
+            _WARMING.start()
+    return _KERNEL_READY
+
+
+_WARMING: threading.Thread | None = None
+
+
 PositionsLike = Mapping[int, Sequence[float]] | np.ndarray | Sequence[Sequence[float]]
 
 
@@ -438,32 +460,30 @@ class Overlay:
         return url
 
     def preload(self, project: Project) -> threading.Thread | None:
-        """Start the warm-up of a server in a background thread and return it: make the plan
-        kernel ready (:func:`warm_kernel`), then load the masks of ``project``'s mosaics
-        (:meth:`MaskStore.preload`).  The server answers meanwhile: plans take the Python
-        loop until the kernel is ready, and a plan asked for before its masks are in loads
-        them itself.  ``$ROVERMAP_OVERLAY_PRELOAD=0``: no masks (the kernel still); None when
-        there is nothing to do (that, and ``$ROVERMAP_OVERLAY_KERNEL=0``).
+        """Start the warm-up of a server: the plan kernel (:func:`warm_kernel_soon`, its own
+        thread, once per process) and, in a background thread returned here, the masks of
+        ``project``'s mosaics (:meth:`MaskStore.preload`, with the kernel's words when it is
+        on); None when ``$ROVERMAP_OVERLAY_PRELOAD`` is ``0`` (no masks: the kernel still).
+        The server answers meanwhile: plans take the Python loop until the kernel is ready,
+        and a plan asked for before its masks are in loads them itself.
 
         ``benchmarks/team.py`` (cold plans) measures a fresh server with and without it."""
-        masks = os.environ.get("ROVERMAP_OVERLAY_PRELOAD", "1") != "0"
-        if not masks and not kernel_enabled():
+        warm_kernel_soon()
+        if os.environ.get("ROVERMAP_OVERLAY_PRELOAD", "1") == "0":
             return None
         tiles = Path(project.tiles_dir)
-        dirs = [_layer(r).folder(tiles) for r in project.mosaics()] if masks else []
+        dirs = [_layer(r).folder(tiles) for r in project.mosaics()]
 
         def run() -> None:
-            try:
-                ready = warm_kernel()
-            except Exception:  # numba broken: plans keep the Python loop
-                _log.exception("overlay: the plan kernel failed to compile")
-                ready = False
-            if dirs and ready:
-                from .kernel import prepare
-
-                self.store.preload(dirs, prepare)
-            elif dirs:
-                self.store.preload(dirs)
+            if kernel_enabled():
+                try:
+                    from .kernel import prepare
+                except Exception:  # numba missing or broken: warm_kernel_soon says so
+                    pass
+                else:
+                    self.store.preload(dirs, prepare)
+                    return
+            self.store.preload(dirs)
 
         t = threading.Thread(target=run, daemon=True, name="rovermap-overlay-preload")
         t.start()

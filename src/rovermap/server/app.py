@@ -426,6 +426,10 @@ POLL_SECONDS = 0.02
 commit, the CLI): one indexed read."""
 PG_POLL_SECONDS = 0.1
 """The same on PostgreSQL, where another server's commit wakes it at once (LISTEN/NOTIFY)."""
+KERNEL_WAIT_SECONDS = 2.0
+"""How long a starting server waits for the overlay's compiled plan loop besides (loaded from
+numba's cache in about 0.6 s; the first compilation after an install takes about 7 s, and
+meanwhile plans take the Python loop, with the same results)."""
 PRELOAD_WAIT_SECONDS = 5.0
 """How long a starting server waits for the mosaics' masks before it accepts requests (a few
 hundred milliseconds for a few hundred mosaics; the rest loads in the background)."""
@@ -699,6 +703,10 @@ def create_app(settings: Settings) -> Any:
         preload = app.state.site.overlay().preload(project)
         if preload is not None:
             await asyncio.to_thread(preload.join, PRELOAD_WAIT_SECONDS)
+        # and the compiled plan loop, which numba loads from its cache meanwhile
+        from ..overlay.plan import warm_kernel_soon
+
+        await asyncio.to_thread(warm_kernel_soon().wait, KERNEL_WAIT_SECONDS)
         _freeze_start_up()
         # PostgreSQL connections opened before the first requests need them (db/postgres.py)
         warm = asyncio.create_task(asyncio.to_thread(project.warm, WARM_CONNECTIONS))
