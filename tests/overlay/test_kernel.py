@@ -245,3 +245,28 @@ def test_more_candidates_than_room_and_no_mosaics(monkeypatch: pytest.MonkeyPatc
     assert both(index, Memory(masks, 16), b, grid.resolution(12), 3, 64) == want
     empty = MosaicIndex([])
     assert both(empty, Memory({}, 16), b, grid.resolution(12), 3, 64)[0] == []
+
+
+@pytest.mark.slow
+def test_a_first_compilation_runs_in_a_process_of_its_own(tmp_path: Path) -> None:
+    """With an empty numba cache, a server's warm-up compiles the kernel in a child process
+    (a compilation holds the interpreter lock for seconds) and then loads it from the cache
+    that child left: no compilation in the server's own process."""
+    import os
+    import subprocess
+    import sys
+
+    code = (
+        "from rovermap.overlay import kernel\n"
+        "from rovermap.overlay.plan import warm_kernel_soon\n"
+        "assert not kernel.is_cached()\n"
+        "assert warm_kernel_soon().wait(600)\n"
+        "assert kernel.is_cached()\n"
+        "st = kernel.cull.stats\n"
+        "assert sum(st.cache_hits.values()) == 1 and not st.cache_misses, st\n")
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba")}
+    env.pop("ROVERMAP_OVERLAY_KERNEL", None)
+    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                       timeout=900)
+    assert r.returncode == 0, r.stderr
+    assert any((tmp_path / "numba").rglob("*.nbi"))

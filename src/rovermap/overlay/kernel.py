@@ -44,6 +44,8 @@ stops the loop at its first uncovered tile (:data:`UNKNOWN`), exactly where the 
 asks its source; the caller asks and calls again from that mosaic, which nothing has touched
 yet.  Compiled once (about 7 s) into numba's cache beside this file (``cache=True``); a
 process then loads it in about 0.6 s, numba's import included (:func:`~.plan.warm_kernel`).
+A server's first compilation runs in a child process (:func:`~.plan.warm_kernel_soon`):
+LLVM holds the interpreter lock for seconds at a time, which would stall every request.
 """
 
 from __future__ import annotations
@@ -658,6 +660,15 @@ def plan_hits(index: MosaicIndex, masks: Any, bounds: Bounds, map_resolution: fl
         if state[EARLY]:
             stats.done_early = True
     return chosen
+
+
+def is_cached() -> bool:
+    """Whether numba's cache holds :func:`cull` compiled from this very source (read through
+    numba's private cache index, defensively: False when it cannot tell)."""
+    try:
+        return bool(cast(Any, cull)._cache._cache_file._load_index())
+    except Exception:
+        return False
 
 
 def warm_up() -> None:

@@ -17,6 +17,8 @@ import json
 import logging
 import math
 import os
+import subprocess
+import sys
 import threading
 import weakref
 from collections import OrderedDict
@@ -248,6 +250,15 @@ def warm_kernel_soon() -> threading.Event:
         if _WARMING is None and kernel_enabled() and not _KERNEL_READY.is_set():
             def run() -> None:
                 try:
+                    from . import kernel
+
+                    if not kernel.is_cached():
+                        # compiling holds the interpreter lock for seconds at a time (LLVM):
+                        # in a process of its own, which leaves numba's cache for this one
+                        subprocess.run([sys.executable, "-c", "from rovermap.overlay.plan "
+                                        "import warm_kernel; warm_kernel(force=True)"],
+                                       stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                                       stderr=subprocess.DEVNULL, timeout=300, check=False)
                     warm_kernel()
                 except Exception:  # numba broken: plans keep the Python loop
                     _log.exception("overlay: the plan kernel failed to compile")
@@ -460,30 +471,34 @@ class Overlay:
         return url
 
     def preload(self, project: Project) -> threading.Thread | None:
-        """Start the warm-up of a server: the plan kernel (:func:`warm_kernel_soon`, its own
-        thread, once per process) and, in a background thread returned here, the masks of
+        """Start the warm-up of a server: in a background thread returned here, the masks of
         ``project``'s mosaics (:meth:`MaskStore.preload`, with the kernel's words when it is
-        on); None when ``$ROVERMAP_OVERLAY_PRELOAD`` is ``0`` (no masks: the kernel still).
+        on), then the plan kernel (:func:`warm_kernel_soon`: its own thread, once per
+        process; masks first, as a first compilation holds the interpreter lock for seconds);
+        None when ``$ROVERMAP_OVERLAY_PRELOAD`` is ``0`` (no masks: the kernel at once).
         The server answers meanwhile: plans take the Python loop until the kernel is ready,
         and a plan asked for before its masks are in loads them itself.
 
         ``benchmarks/team.py`` (cold plans) measures a fresh server with and without it."""
-        warm_kernel_soon()
         if os.environ.get("ROVERMAP_OVERLAY_PRELOAD", "1") == "0":
+            warm_kernel_soon()
             return None
         tiles = Path(project.tiles_dir)
         dirs = [_layer(r).folder(tiles) for r in project.mosaics()]
 
         def run() -> None:
-            if kernel_enabled():
-                try:
-                    from .kernel import prepare
-                except Exception:  # numba missing or broken: warm_kernel_soon says so
-                    pass
-                else:
-                    self.store.preload(dirs, prepare)
-                    return
-            self.store.preload(dirs)
+            try:
+                if kernel_enabled():
+                    try:
+                        from .kernel import prepare
+                    except Exception:  # numba missing or broken: warm_kernel_soon says so
+                        pass
+                    else:
+                        self.store.preload(dirs, prepare)
+                        return
+                self.store.preload(dirs)
+            finally:
+                warm_kernel_soon()
 
         t = threading.Thread(target=run, daemon=True, name="rovermap-overlay-preload")
         t.start()

@@ -428,8 +428,8 @@ PG_POLL_SECONDS = 0.1
 """The same on PostgreSQL, where another server's commit wakes it at once (LISTEN/NOTIFY)."""
 KERNEL_WAIT_SECONDS = 2.0
 """How long a starting server waits for the overlay's compiled plan loop besides (loaded from
-numba's cache in about 0.6 s; the first compilation after an install takes about 7 s, and
-meanwhile plans take the Python loop, with the same results)."""
+numba's cache in about 0.6 s; the first compilation after an install takes about 7 s, in a
+child process, and meanwhile plans take the Python loop, with the same results)."""
 PRELOAD_WAIT_SECONDS = 5.0
 """How long a starting server waits for the mosaics' masks before it accepts requests (a few
 hundred milliseconds for a few hundred mosaics; the rest loads in the background)."""
