@@ -13,7 +13,6 @@ from __future__ import annotations
 import functools
 import hashlib
 import secrets
-import sqlite3
 import time
 from dataclasses import dataclass
 from typing import Literal
@@ -72,15 +71,9 @@ a server's poller clears its cached lookups when it moves (``server/app.py``), s
 a removed account or a new password on one server holds on every other at once."""
 
 
-def _changed(db: sqlite3.Connection) -> None:
-    """Bump :data:`VERSION_KEY` inside the caller's transaction."""
-    bump_counter(db, VERSION_KEY)
-
-
 def version(project: Project) -> int:
     """The current :data:`VERSION_KEY` (0 before any account change)."""
-    row = project.db.execute("SELECT value FROM meta WHERE key = ?", (VERSION_KEY,)).fetchone()
-    return 0 if row is None else int(row[0])
+    return int(project.get_meta(VERSION_KEY, 0))
 
 
 def has_accounts(project: Project) -> bool:
@@ -99,7 +92,7 @@ def add_user(project: Project, name: str, role: str, password: str) -> Account:
             raise InputError(f"there is already an account {name!r}")
         db.execute("INSERT INTO users (name, role, password_hash) VALUES (?, ?, ?)",
                    (name, r, h))
-        _changed(db)
+        bump_counter(db, VERSION_KEY)
     return Account(name, r)
 
 
@@ -113,7 +106,7 @@ def remove_user(project: Project, name: str) -> None:
     with project.transaction() as db:
         if db.execute("DELETE FROM users WHERE name = ?", (name,)).rowcount == 0:
             raise NotFoundError(f"no account {name!r}")
-        _changed(db)
+        bump_counter(db, VERSION_KEY)
 
 
 def set_password(project: Project, name: str, password: str) -> None:
@@ -126,7 +119,7 @@ def set_password(project: Project, name: str, password: str) -> None:
                       (h, name)).rowcount == 0:
             raise NotFoundError(f"no account {name!r}")
         db.execute("DELETE FROM credentials WHERE \"user\" = ? AND kind = 'session'", (name,))
-        _changed(db)
+        bump_counter(db, VERSION_KEY)
 
 
 def verify(project: Project, name: str, password: str) -> Account | None:
@@ -176,7 +169,7 @@ def end_session(project: Project, secret: str) -> None:
                    (_digest(secret),))
         db.execute("DELETE FROM credentials WHERE kind = 'session' AND expires < ?",
                    (time.time(),))
-        _changed(db)
+        bump_counter(db, VERSION_KEY)
 
 
 # -- failed logins: one rate limit for every server of the project -----------------------------
@@ -195,13 +188,16 @@ def login_wait(project: Project, keys: tuple[str, ...], *, now: float | None = N
     project (behind nginx, a second server is not a second set of attempts).
     """
     t = time.time() if now is None else now
+    marks = ", ".join("?" * len(keys))
+    times: dict[str, list[float]] = {}
+    for key, at in project.db.execute(  # one read for every key
+            f"SELECT key, at FROM login_failures WHERE key IN ({marks}) AND at > ? "
+            "ORDER BY at", (*keys, t - LOGIN_WINDOW)).fetchall():
+        times.setdefault(key, []).append(float(at))
     wait = 0.0
-    for key in keys:
-        rows = project.db.execute(
-            "SELECT at FROM login_failures WHERE key = ? AND at > ? ORDER BY at",
-            (key, t - LOGIN_WINDOW)).fetchall()
-        if len(rows) >= LOGIN_LIMIT:
-            oldest_that_counts = float(rows[len(rows) - LOGIN_LIMIT][0])
+    for ats in times.values():
+        if len(ats) >= LOGIN_LIMIT:
+            oldest_that_counts = ats[len(ats) - LOGIN_LIMIT]
             wait = max(wait, LOGIN_WINDOW - (t - oldest_that_counts))
     return wait
 

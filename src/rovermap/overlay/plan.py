@@ -32,7 +32,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..layers import Layer
-from .cache import MaskStore, OverlayCache
+from .cache import MaskStore, MosaicMasks, OverlayCache
 from .cull import BoolArray, CoverageCuller, Placement
 from .index import (
     _EPS,
@@ -214,6 +214,7 @@ def _ids_of(index: MosaicIndex, hits: Sequence[PlacedMosaic]) -> np.ndarray | No
 
 _KERNEL_READY = threading.Event()
 _KERNEL_LOCK = threading.Lock()
+_WARMING: threading.Thread | None = None
 
 
 def kernel_enabled() -> bool:
@@ -226,8 +227,8 @@ def warm_kernel(force: bool = False) -> bool:
     module (``cache=True``), on a tiny plan, once per process; from then on
     :func:`plan_tile` uses it.  Returns whether it is ready; ``force``: even when
     :func:`kernel_enabled` says no.  Numba is imported only here (about 0.3 s), not with
-    :mod:`rovermap.overlay`.  :meth:`Overlay.preload` calls it in its background thread, so
-    that requests never wait for a compilation: until it is done they take the Python loop."""
+    :mod:`rovermap.overlay`.  A server calls it through :func:`warm_kernel_soon`, so that
+    requests never wait for a compilation: until it is done they take the Python loop."""
     if not (force or kernel_enabled()):
         return False
     if not _KERNEL_READY.is_set():
@@ -268,7 +269,17 @@ def warm_kernel_soon() -> threading.Event:
     return _KERNEL_READY
 
 
-_WARMING: threading.Thread | None = None
+def _prepare_masks() -> Callable[[MosaicMasks], Any]:
+    """What a preload makes ahead for each mosaic's masks: the kernel's words when it is on
+    (:func:`~.kernel.prepare`), else, or when numba cannot be imported, the Python loop's
+    bitsets (:meth:`~.cache.MosaicMasks.prepare_bits`)."""
+    if kernel_enabled():
+        try:
+            from .kernel import prepare
+        except Exception:  # numba missing or broken: warm_kernel_soon logs it
+            return MosaicMasks.prepare_bits
+        return prepare
+    return MosaicMasks.prepare_bits
 
 
 PositionsLike = Mapping[int, Sequence[float]] | np.ndarray | Sequence[Sequence[float]]
@@ -384,16 +395,14 @@ class Overlay:
             if without is not None and without in index.by_point:
                 drag = self._without_state(int(without))
                 index = drag[2]
-                ids = index.query_ids(b)
-                hits = [index.mosaics[i] for i in ids.tolist()]
-                sig = tuple(m.signature for m in hits)
+            ids = index.query_ids(b)
+            hits = [index.mosaics[i] for i in ids.tolist()]
+            sig = tuple(m.signature for m in hits)
+            if drag is not None:
                 got = drag[3].get(key)
                 if got is not None and got[0] == sig:
                     return got[1], True
             else:
-                ids = index.query_ids(b)
-                hits = [index.mosaics[i] for i in ids.tolist()]
-                sig = tuple(m.signature for m in hits)
                 cached = self.cache.get(key, sig)
                 if cached is not None:
                     return cached, True
@@ -488,15 +497,7 @@ class Overlay:
 
         def run() -> None:
             try:
-                if kernel_enabled():
-                    try:
-                        from .kernel import prepare
-                    except Exception:  # numba missing or broken: warm_kernel_soon says so
-                        pass
-                    else:
-                        self.store.preload(dirs, prepare)
-                        return
-                self.store.preload(dirs)
+                self.store.preload(dirs, _prepare_masks())
             finally:
                 warm_kernel_soon()
 

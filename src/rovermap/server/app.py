@@ -369,10 +369,11 @@ async def _edit(request: Request, kind: str) -> JSONResponse:
     body = schema.decode(await read_body(request), _EDIT_BODIES[kind])
     kwargs: dict[str, Any] = {}
     if isinstance(body, schema.MoveBody):
-        unset = body.heading_deg is msgspec.UNSET
-        kwargs.update(point=body.point, to=(body.x, body.y), keep_heading=unset,
-                      heading_deg=None if isinstance(body.heading_deg, msgspec.UnsetType)
-                      else body.heading_deg)
+        heading = body.heading_deg
+        if isinstance(heading, msgspec.UnsetType):  # omitted: keep the anchor's heading
+            kwargs["keep_heading"] = True
+            heading = None
+        kwargs.update(point=body.point, to=(body.x, body.y), heading_deg=heading)
     elif isinstance(body, schema.ResetBody):
         kwargs["point"] = body.point
     elif isinstance(body, schema.RestoreBody):
