@@ -421,7 +421,7 @@ class CoverageCuller:
     a tile's sampled mask ``X`` (restricted to its window), its new pixels ``N = X & F``, the
     erosion test :func:`has_block_bits`, and ``F ^= F & S`` for a drawn tile's sure mask
     ``S``: a few big-integer operations per candidate instead of some fifteen numpy calls.
-    :meth:`feed_masks` takes a mosaic's masks (:class:`~.cache.MosaicMasks`), whose bitsets
+    :meth:`feed_masks_at` takes a mosaic's masks (:class:`~.cache.MosaicMasks`), whose bitsets
     per tile and sampling it keeps, so a tile at one map pixel per cell (or per two) is placed
     with one shift; sampling indices are computed once per placement axis.
 
@@ -453,7 +453,7 @@ class CoverageCuller:
     def is_done(self) -> bool:
         return self._free == 0
 
-    def _span(self, offset: float, size: float, axis: int) -> tuple[int, int, int]:
+    def span(self, offset: float, size: float, axis: int) -> tuple[int, int, int]:
         """The map pixels ``[j0, j1)`` along ``axis`` (0: rows) whose centres a tile at
         ``offset`` and of side ``size`` covers, and the bitset of those rows (columns), 0
         when there are none.  Kept per ``(offset, size, axis)`` for this map tile."""
@@ -472,16 +472,8 @@ class CoverageCuller:
         """Whether a tile at ``placement`` certainly adds nothing: the map tile is
         done, the tile lies outside it, or every map pixel of its window is covered already
         (then ``M \\ C`` is empty whatever its mask ``M``)."""
-        return self.hidden_at(placement.row, placement.col, placement.size)
-
-    def hidden_at(self, row: float, col: float, size: float) -> bool:
-        """:meth:`hidden` of ``Placement(col, row, size)``."""
-        free = self._free
-        if not free:
-            return True
-        return not free & self._span(row, size, 0)[2] & self._span(col, size, 1)[2]
-
-    span = _span
+        return not self.uncovered(self.span(placement.row, placement.size, 0)[2]
+                                  & self.span(placement.col, placement.size, 1)[2])
 
     def uncovered(self, rect: int) -> bool:
         """Whether any pixel of the bitset ``rect`` is not covered yet: :meth:`hidden` is
@@ -510,17 +502,14 @@ class CoverageCuller:
         s = None if sure is None or sure is tile_mask else sure
         return self._decide(bits(tile_mask), None if s is None else (lambda: bits(s)))
 
-    def feed_masks(self, masks: MaskBits, i: int, placement: Placement) -> bool:
-        """:meth:`feed` for tile ``i`` of a mosaic's masks (:class:`~.cache.MosaicMasks`):
-        when its window reads the cells of a slice (step 1 or 2) on both axes, the mask's
-        bitset for that sampling (:meth:`~.cache.MosaicMasks.bits`, made once) shifted into
-        place; otherwise the unpacked masks through :meth:`feed`."""
-        return self.feed_masks_at(masks, i, placement.row, placement.col, placement.size)
-
     def feed_masks_at(self, masks: MaskBits, i: int, row: float, col: float, size: float,
                       rect: int | None = None) -> bool:
-        """:meth:`feed_masks` at ``Placement(col, row, size)`` (``rect``: the bitset of its
-        window, ``span(row, size, 0)[2] & span(col, size, 1)[2]``, when known)."""
+        """:meth:`feed` for tile ``i`` of a mosaic's masks (:class:`~.cache.MosaicMasks`) at
+        ``Placement(col, row, size)`` (``rect``: the bitset of its window, ``span(row, size,
+        0)[2] & span(col, size, 1)[2]``, when known): when its window reads the cells of a
+        slice (step 1 or 2) on both axes, the mask's bitset for that sampling
+        (:meth:`~.cache.MosaicMasks.bits`, made once) shifted into place; otherwise the
+        unpacked masks through :meth:`feed`."""
         if not self._free:
             return False
         n = masks.cells
@@ -537,7 +526,7 @@ class CoverageCuller:
             if a is not None:
                 # cell rows.start of the mask is row rows.start // s of the sampled bitset
                 t = w * (r0 - int(rows.start) // s) + c0 - int(cols.start) // s
-                win = (self._span(row, size, 0)[2] & self._span(col, size, 1)[2]
+                win = (self.span(row, size, 0)[2] & self.span(col, size, 1)[2]
                        if rect is None else rect)
 
                 def place(b: int) -> int:
@@ -588,7 +577,7 @@ class CoverageCuller:
 
 
 class MaskBits(Protocol):
-    """What :meth:`CoverageCuller.feed_masks` needs of a mosaic's masks
+    """What :meth:`CoverageCuller.feed_masks_at` needs of a mosaic's masks
     (:class:`~.cache.MosaicMasks`)."""
 
     @property
